@@ -1,0 +1,1 @@
+"""clutch_twin."""
