@@ -202,3 +202,35 @@ def test_set_input_changes_torque_between_steps():
     assert d.node("a")[1] == pytest.approx(1.0, rel=1e-9)
     with pytest.raises(DrivelineError, match="no such input"):
         d.set_input("zz", 1.0)
+
+
+def test_sample_matches_friction_state_and_accelerations():
+    d = two_inertia(w1=100.0, w2=0.0, fn=10000.0, torque=30.0, load=10.0, law=StribeckFriction(0.14, 0.04))
+    for t_end in (0.05, 3.0):          # sliding, then stuck
+        d.advance_to(t_end)
+        acc, taus = d.sample()
+        st = d.friction_state("c")
+        assert taus[0] == pytest.approx(st.tau, rel=1e-12)
+        # node 'in': J1 * a = drive + tau (clutch acts on a with +tau)
+        assert 0.5 * acc[0] == pytest.approx(30.0 + st.tau, rel=1e-9)
+
+
+def test_geared_clutch_flange_with_drag():
+    # clutch flange b sees the output through ratio 2: w_rel = 2*w_out - w_in
+    spec = {"inertias": {"in": {"J": 1.0, "w0": 50.0}, "out": {"J": 4.0}},
+            "clutches": {"c": {"a": "in", "b": "out", "ratio_b": 2.0, "cgeo": 1.0, "fn_max": 100.0,
+                               "friction": ConstantFriction(0.5), "fn": 1.0, "drag": 0.0}}}
+    d = Driveline(spec)
+    e0 = d.kinetic_energy()
+    d.advance_to(5.0)
+    st = d.friction_state("c")
+    assert st.mode == STUCK
+    assert d.node("in")[1] == pytest.approx(2.0 * d.node("out")[1], rel=1e-9)
+    # momentum through the gear: J_in*w_in + J_out*w_out/2 conserved
+    assert 1.0 * d.node("in")[1] + 4.0 * d.node("out")[1] / 2.0 == pytest.approx(50.0, rel=1e-9)
+    assert e0 - d.kinetic_energy() == pytest.approx(st.work, rel=1e-3)
+    # an open clutch with drag slows the slip down
+    spec["clutches"]["c"].update(fn=0.0, drag=0.5)
+    d = Driveline(spec)
+    d.advance_to(1.0)
+    assert d.friction_state("c").mode == FREE and d.node("out")[1] > 0.0

@@ -77,8 +77,9 @@ class FrictionElement:
     peak: float
     law: FrictionLaw
     input_index: int        # index into the input vector (normalised force)
+    rb: float = 1.0         # flange b drives node b through an ideal gear: w_flange_b = rb * w_b
+    drag: float = 0.0       # viscous drag when not stuck [N·m·s/rad]
     mode: int = FREE
-    work: float = 0.0
 
 
 @dataclass
@@ -130,6 +131,7 @@ class _Mode:
     L: np.ndarray
     rows: list[tuple[str, str]]          # (kind, name) per constraint row
     advance: Callable[..., tuple[int, int]]
+    sample: Callable[[float], tuple[list[float], list[float]]]
     source: str = field(repr=False, default="")
 
 
@@ -302,7 +304,8 @@ class Driveline:
             for name, p in (spec.get(key) or {}).items():
                 self._claim(name)
                 flanges = {"a", "b"} if kind == "clutch" else {"at"}
-                fields(name, p, flanges | {"cgeo", "fn_max", "peak", "friction", "fn"}, flanges)
+                fields(name, p, flanges | {"cgeo", "fn_max", "peak", "friction", "fn", "ratio_b", "drag"},
+                       flanges)
                 if kind == "clutch":
                     a, b = self._node(name, "a", p["a"]), self._node(name, "b", p["b"])
                     if a == b:
@@ -315,7 +318,11 @@ class Driveline:
                 self.frictions.append(FrictionElement(
                     name, kind, a, b, _num(name, "cgeo", p.get("cgeo", 1.0), positive=True),
                     _num(name, "fn_max", p.get("fn_max", 1.0), positive=True), peak,
-                    _law_from_spec(name, p.get("friction")), self._add_input(name, p.get("fn", 0.0))))
+                    _law_from_spec(name, p.get("friction")), self._add_input(name, p.get("fn", 0.0)),
+                    rb=_num(name, "ratio_b", p.get("ratio_b", 1.0)),
+                    drag=_num(name, "drag", p.get("drag", 0.0), nonneg=True)))
+                if self.frictions[-1].rb == 0.0:
+                    raise DrivelineError(f"{name}.ratio_b: must be non-zero")
 
     def _static_rows(self) -> list[tuple[str, str, np.ndarray]]:
         n = len(self.nodes)
@@ -368,7 +375,7 @@ class Driveline:
         for f, mode in zip(self.frictions, key):
             if mode == STUCK:
                 r = np.zeros(n)
-                r[f.b] += 1.0
+                r[f.b] += f.rb
                 if f.a >= 0:
                     r[f.a] -= 1.0
                 rows.append((f.kind, f.name, r))
@@ -411,8 +418,8 @@ class Driveline:
         else:
             L = np.zeros((0, n))
         P[np.abs(P) < 1e-15 * max(1.0, np.abs(P).max())] = 0.0
-        src, fn = self._generate(key, P, L, [(k, nm) for k, nm, _ in rows])
-        return _Mode(P, L, [(k, nm) for k, nm, _ in rows], fn, src)
+        src, fns = self._generate(key, P, L, [(k, nm) for k, nm, _ in rows])
+        return _Mode(P, L, [(k, nm) for k, nm, _ in rows], fns["advance"], fns["sample"], src)
 
     def describe_modes(self, key: tuple[int, ...] | None = None) -> str:
         key = self._mode_key() if key is None else key
@@ -467,19 +474,24 @@ class Driveline:
                 acc[sp.b].append(f"- S{j}{sfx}")
                 acc[sp.a].append(f"+ S{j}{sfx}")
             for k, (f, mode) in enumerate(zip(self.frictions, key)):
-                wa = f"{wv}{f.a}" if f.a >= 0 else "0.0"
-                emit(f"        wr{k}{sfx} = {wv}{f.b} - {wa}" if f.a >= 0 else f"        wr{k}{sfx} = {wv}{f.b}")
+                wb = f"{wv}{f.b}" if f.rb == 1.0 else f"{f.rb!r} * {wv}{f.b}"
+                emit(f"        wr{k}{sfx} = {wb} - {wv}{f.a}" if f.a >= 0 else f"        wr{k}{sfx} = {wb}")
                 if stage1 or mode in (FORWARD, BACKWARD):
                     emit(f"        fn{k}{sfx} = {f.fn_max!r} * {inp(f.input_index, tvar)}")
                 if mode in (FORWARD, BACKWARD):
                     ns[f"mu{k}"] = f.law.mu
                     emit(f"        tau{k}{sfx} = {float(mode) * f.cgeo!r} * fn{k}{sfx} * mu{k}(wr{k}{sfx})")
                     emit(f"        P{k}{sfx} = tau{k}{sfx} * wr{k}{sfx}")
-                    acc[f.b].append(f"- tau{k}{sfx}")
+                    acc[f.b].append(f"- tau{k}{sfx}" if f.rb == 1.0 else f"- {f.rb!r} * tau{k}{sfx}")
                     if f.a >= 0:
                         acc[f.a].append(f"+ tau{k}{sfx}")
                 else:
                     emit(f"        P{k}{sfx} = 0.0")
+                if f.drag > 0.0 and mode != STUCK:
+                    emit(f"        dr{k}{sfx} = {f.drag!r} * wr{k}{sfx}")
+                    acc[f.b].append(f"- {f.rb!r} * dr{k}{sfx}")
+                    if f.a >= 0:
+                        acc[f.a].append(f"+ dr{k}{sfx}")
             for i in range(n):
                 expr = " ".join(acc[i]) if acc[i] else "+ 0.0"
                 emit(f"        tq{i}{sfx} = 0.0 {expr}")
@@ -529,7 +541,8 @@ class Driveline:
         if sliding:
             checks = []
             for k, f, mode in sliding:
-                wr = f"(nw{f.b} - nw{f.a})" if f.a >= 0 else f"nw{f.b}"
+                wb = f"nw{f.b}" if f.rb == 1.0 else f"{f.rb!r} * nw{f.b}"
+                wr = f"({wb} - nw{f.a})" if f.a >= 0 else wb
                 checks.append(f"{float(mode)!r} * {wr} <= 0.0")
             emit("        if detect and (" + " or ".join(checks) + "):")
             for i in range(n):
@@ -545,10 +558,29 @@ class Driveline:
         emit("        k += 1")
         store("    ")
         emit("    return k, 0")
+        # sampler: accelerations and element torques at the current state
+        emit("def sample(t):")
+        emit("    phi = self.phi; w = self.w; u = self._inputs")
+        for i in range(n):
+            emit(f"    p{i} = phi[{i}]; w{i} = w[{i}]")
+        emit("    if True:")
+        torques("a", "p", "w", "t", True)
+        accel("a", "a")
+        taus = []
+        for k, (f, mode) in enumerate(zip(self.frictions, key)):
+            if mode == STUCK:
+                r = row_of[f.name]
+                terms = [f"{float(L[r, j])!r} * tq{j}a" for j in range(n) if L[r, j] != 0.0]
+                taus.append("-(" + (" + ".join(terms) if terms else "0.0") + ")")
+            elif mode in (FORWARD, BACKWARD):
+                taus.append(f"tau{k}a")
+            else:
+                taus.append("0.0")
+        emit("        return [" + ", ".join(f"a{i}" for i in range(n)) + "], [" + ", ".join(taus) + "]")
         src = "\n".join(lines)
         ns["self"] = self
         exec(compile(src, f"<driveline mode {self.describe_modes(key)}>", "exec"), ns)
-        return src, ns["advance"]
+        return src, {"advance": ns["advance"], "sample": ns["sample"]}
 
     # ------------------------------------------------------------- physics
     def _node_torques(self, t: float, phi: Sequence[float], w: Sequence[float],
@@ -566,13 +598,18 @@ class Driveline:
         for f, mode in zip(self.frictions, key):
             if mode in (FORWARD, BACKWARD):
                 tau = mode * self._sliding_torque(f, t, w)
-                tq[f.b] -= tau
+                tq[f.b] -= f.rb * tau
                 if f.a >= 0:
                     tq[f.a] += tau
+            if f.drag > 0.0 and mode != STUCK:
+                td = f.drag * self._w_rel(f, w)
+                tq[f.b] -= f.rb * td
+                if f.a >= 0:
+                    tq[f.a] += td
         return tq
 
     def _w_rel(self, f: FrictionElement, w: Sequence[float]) -> float:
-        return w[f.b] - (w[f.a] if f.a >= 0 else 0.0)
+        return f.rb * w[f.b] - (w[f.a] if f.a >= 0 else 0.0)
 
     def _fn(self, f: FrictionElement, t: float) -> float:
         return f.fn_max * self._input_value(f.input_index, t)
@@ -748,6 +785,11 @@ class Driveline:
         raise DrivelineError(f"too many mode events within one step at t = {self.t:g} s")
 
     # --------------------------------------------------------------- outputs
+    def sample(self) -> tuple[list[float], list[float]]:
+        """Fast outputs at the current time: (node accelerations [rad/s²] in node
+        order, torque ``tau`` [N·m] of every friction element in declaration order)."""
+        return self._mode().sample(self.t)
+
     def node(self, name: str) -> tuple[float, float]:
         """``(phi [rad], w [rad/s])`` of inertia ``name``."""
         i = self._node(name, "node", name)
