@@ -209,6 +209,7 @@ class Driveline:
         self._k = 0                 # whole steps since t0 (t = t0 + k*dt off events)
         self._t0 = 0.0
         self._modes: dict[tuple, _Mode] = {}
+        self._cur: _Mode | None = None
         self._gear_rows = self._static_rows()
         self._scratch = [0.0] * (2 * n + len(self.frictions))
         self.events: list[tuple[float, str, int, int]] = []   # (t, element, old, new)
@@ -341,6 +342,20 @@ class Driveline:
         return rows
 
     # ----------------------------------------------------------------- inputs
+    def input_slot(self, name: str) -> int:
+        """Index of input ``name`` for :meth:`set_input_value`."""
+        try:
+            return self._input_index[name]
+        except KeyError:
+            raise DrivelineError(f"{name}: no such input (known: {sorted(self._input_index)})") from None
+
+    def set_input_value(self, slot: int, value: float) -> None:
+        """Fast path: set a constant input by slot (the input must already be a constant)."""
+        if not -math.inf < value < math.inf or callable(self._inputs[slot]):
+            self.set_input(next(n for n, i in self._input_index.items() if i == slot), value)
+            return
+        self._inputs[slot] = value
+
     def set_input(self, name: str, value: "float | Callable[[float], float]") -> None:
         """Set a source torque [N·m] or a friction element's normalised force."""
         try:
@@ -351,6 +366,7 @@ class Driveline:
         value = self._check_input(name, value)
         if callable(old) != callable(value):
             self._modes.clear()          # generated code reads constants and callables differently
+            self._cur = None
         self._inputs[i] = value
 
     def _input_value(self, i: int, t: float) -> float:
@@ -361,8 +377,17 @@ class Driveline:
     def _mode_key(self) -> tuple[int, ...]:
         return tuple(f.mode for f in self.frictions)
 
+    def _current(self) -> _Mode:
+        """The mode object of the present modes (cached until a mode changes)."""
+        m = self._cur
+        if m is None:
+            m = self._cur = self._mode()
+        return m
+
     def _mode(self, key: tuple[int, ...] | None = None) -> _Mode:
-        key = self._mode_key() if key is None else key
+        if key is None:
+            self._cur = None
+            key = self._mode_key()
         m = self._modes.get(key)
         if m is None:
             m = self._build_mode(key)
@@ -652,6 +677,7 @@ class Driveline:
                 self._project(key)
 
     def _set_mode(self, k: int, mode: int, t: float) -> None:
+        self._cur = None
         f = self.frictions[k]
         if f.mode != mode:
             self.events.append((t, f.name, f.mode, mode))
@@ -697,6 +723,7 @@ class Driveline:
         t = self.t
         old = f.mode
         saved = list(self.w)
+        self._cur = None
         f.mode = STUCK
         key = self._mode_key()
         try:
@@ -732,7 +759,7 @@ class Driveline:
     def _advance_steps(self, n: int) -> None:
         h = self.dt
         while n > 0:
-            m = self._mode()
+            m = self._current()
             t0 = self._t0 + self._k * h
             done, event = m.advance(t0, h, n, True, True)
             self._k += done
@@ -743,6 +770,7 @@ class Driveline:
             if event == 1:
                 self._resolve_modes()
                 m2 = self._mode()
+                self._cur = m2
                 if m2 is m:
                     raise DrivelineError(f"mode event at t = {self.t:g} s did not change the mode "
                                          f"({self.describe_modes()})")
@@ -788,7 +816,7 @@ class Driveline:
     def sample(self) -> tuple[list[float], list[float]]:
         """Fast outputs at the current time: (node accelerations [rad/s²] in node
         order, torque ``tau`` [N·m] of every friction element in declaration order)."""
-        return self._mode().sample(self.t)
+        return self._current().sample(self.t)
 
     def node(self, name: str) -> tuple[float, float]:
         """``(phi [rad], w [rad/s])`` of inertia ``name``."""

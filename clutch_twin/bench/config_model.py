@@ -1,0 +1,136 @@
+"""The bench configuration: every device's parameters from one ROS params file.
+
+Sections (DESIGN §4 node names) and their keys:
+
+* ``/**``: ``packs`` (list of pack names, e.g. ``[k1, k2]``)
+* ``solenoid_valve``: ``<k>.*`` -> :class:`~clutch_twin.physics.hydraulics.HydraulicParams`
+* ``clutch_plant``: top-level -> :class:`~clutch_twin.physics.drivetrain.PlantParams`;
+  ``<k>.*`` -> :class:`~clutch_twin.physics.pack.PackParams`;
+  ``<k>.thermal.*`` -> :class:`~clutch_twin.physics.thermal.ThermalParams`
+* ``drive_motor`` -> DriveMotorParams; ``powder_brake`` -> PowderBrakeParams
+* ``torque_speed_sensor``, ``pressure_sensor``, ``temperature_sensor`` -> sensor params
+* ``controller`` -> :class:`ControllerParams`
+
+The same file is what the ROS nodes take with ``--ros-args --params-file``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from ..config import ConfigError, ParamsFile, apply_overrides, build, load_params_file, pack_names
+from ..physics.brake import PowderBrakeParams
+from ..physics.drivetrain import PlantParams
+from ..physics.hydraulics import HydraulicParams
+from ..physics.motor import DriveMotorParams
+from ..physics.pack import PackParams
+from ..physics.params import param
+from ..physics.sensors import PressureSensorParams, TemperatureSensorParams, TorqueSpeedSensorParams
+from ..physics.thermal import ThermalParams
+
+
+@dataclass
+class ControllerParams:
+    """The controller node's (and the in-process runner's) program execution."""
+
+    program: str = param("", "-", "shift program YAML file to run ('' = wait for the start service)")
+    rate: float = param(1000.0, "Hz", "program executor update rate", min=1.0, max=10000.0)
+    command_rate: float = param(50.0, "Hz", "commands are re-sent at least at this rate (heartbeat "
+                                "for the bench watchdog), and at once on change", min=1.0)
+    status_rate: float = param(10.0, "Hz", "controller/status publish rate (and on change)", min=0.1)
+    autostart: bool = param(True, "-", "start the program as soon as the bench is up")
+
+
+@dataclass
+class BenchConfig:
+    """Validated parameters of every bench device."""
+
+    path: str
+    params: ParamsFile
+    packs: list[str]
+    plant: PlantParams
+    pack: dict[str, PackParams]
+    thermal: dict[str, ThermalParams]
+    hydraulics: dict[str, HydraulicParams]
+    motor: DriveMotorParams
+    brake: PowderBrakeParams
+    torque_speed_sensor: TorqueSpeedSensorParams
+    pressure_sensor: PressureSensorParams
+    temperature_sensor: TemperatureSensorParams
+    controller: ControllerParams
+
+    @property
+    def ratios(self) -> dict[str, float]:
+        return {k: self.pack[k].ratio for k in self.packs}
+
+
+def _per_pack(pf: ParamsFile, node: str, packs: Sequence[str],
+              allow_top: Sequence[str] = ()) -> tuple[dict[str, dict[str, Any]], dict[str, Any]]:
+    """Split a node's own parameters into per-pack mappings and top-level ones."""
+    own = pf.nodes.get(node, {})
+    per = {k: {} for k in packs}
+    top: dict[str, Any] = {}
+    for key, value in own.items():
+        head, _, rest = key.partition(".")
+        if rest and head in per:
+            per[head][rest] = value
+        elif rest and head not in allow_top:
+            raise ConfigError(pf.path, f"{node}.{key}",
+                              f"unknown pack {head!r} (packs: {', '.join(packs)})")
+        else:
+            top[key] = value
+    return per, top
+
+
+def bench_config(pf: ParamsFile) -> BenchConfig:
+    """Validate every device section of ``pf`` into a :class:`BenchConfig`."""
+    path = pf.path
+    packs = pack_names(pf)
+    for key in pf.common:
+        if key != "packs":
+            raise ConfigError(path, f"/**.{key}", "unknown common parameter (known: packs)")
+    per, top = _per_pack(pf, "solenoid_valve", packs)
+    if top:
+        key = next(iter(top))
+        raise ConfigError(path, f"solenoid_valve.{key}", "expected <pack>.<parameter> "
+                          f"(packs: {', '.join(packs)})")
+    hydraulics = {k: build(HydraulicParams, per[k], file=path, prefix=f"solenoid_valve.{k}") for k in packs}
+    per, top = _per_pack(pf, "clutch_plant", packs)
+    plant = build(PlantParams, top, file=path, prefix="clutch_plant")
+    if plant.initial_slip_pack and plant.initial_slip_pack not in packs:
+        raise ConfigError(path, "clutch_plant.initial_slip_pack",
+                          f"unknown pack {plant.initial_slip_pack!r} (packs: {', '.join(packs)})")
+    pack, thermal = {}, {}
+    for k in packs:
+        own = {key: v for key, v in per[k].items() if not key.startswith("thermal.")}
+        th = {key[len("thermal."):]: v for key, v in per[k].items() if key.startswith("thermal.")}
+        pack[k] = build(PackParams, own, file=path, prefix=f"clutch_plant.{k}")
+        thermal[k] = build(ThermalParams, th, file=path, prefix=f"clutch_plant.{k}.thermal")
+
+    def section(node: str, cls: type) -> Any:
+        return build(cls, pf.nodes.get(node, {}), file=path, prefix=node)
+
+    return BenchConfig(
+        path=path, params=pf, packs=packs, plant=plant, pack=pack, thermal=thermal,
+        hydraulics=hydraulics,
+        motor=section("drive_motor", DriveMotorParams),
+        brake=section("powder_brake", PowderBrakeParams),
+        torque_speed_sensor=section("torque_speed_sensor", TorqueSpeedSensorParams),
+        pressure_sensor=section("pressure_sensor", PressureSensorParams),
+        temperature_sensor=section("temperature_sensor", TemperatureSensorParams),
+        controller=section("controller", ControllerParams),
+    )
+
+
+def load_bench_config(path: str | Path, overrides: Sequence[str] = ()) -> BenchConfig:
+    """Load, override (``NODE.PARAM=VALUE``) and validate a bench params file."""
+    pf = load_params_file(path)
+    if overrides:
+        pf = apply_overrides(pf, overrides)
+    return bench_config(pf)
+
+
+def override_mapping(overrides: Mapping[str, Any]) -> list[str]:
+    """``{"solenoid_valve.k1.line_pressure": 3e6}`` -> ``["solenoid_valve.k1.line_pressure=3000000.0"]``."""
+    return [f"{k}={v!r}" if not isinstance(v, str) else f"{k}={v}" for k, v in overrides.items()]

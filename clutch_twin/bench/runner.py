@@ -1,0 +1,219 @@
+"""The deterministic in-process runner behind ``clutch-twin run``.
+
+Simulated time, fixed device period (1 ms) with physics substeps (0.1 ms), the
+shift program executed by the same executor the controller node uses, on
+measured sensor values only.  Every topic of DESIGN §3 is written at its
+default rate into a rosbag2 bag whose header stamps and log times are the
+simulated time.  Same config, program and seed give identical payloads.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ..bag.writer import BagWriter
+from ..physics.driveline import STUCK
+from ..programs.executor import Commands, ProgramExecutor
+from ..programs.schema import Program
+from .config_model import BenchConfig
+from .devices import BenchDevices
+from .recording import BenchRecording
+
+NS = 1_000_000_000
+
+
+@dataclass
+class PackSummary:
+    """Clutch metrics of one pack over a run."""
+    peak_torque: float = 0.0            # max |friction torque| at the 1 kHz truth samples [N·m]
+    peak_time: float = math.nan         # s
+    torque_rise_time: float = math.nan  # first time the friction torque exceeded 1 % of its peak [s]
+    lock_up_time: float = math.nan      # first lock-up after the torque rose [s]
+    slip_time: float = math.nan         # lock_up_time - torque_rise_time [s]
+    friction_work: float = 0.0          # J
+    peak_friction_power: float = 0.0    # W
+    max_temperature: float = -math.inf  # steel plate, degC
+    heat_to_oil: float = 0.0            # J
+    heat_stored: float = 0.0            # J
+
+
+@dataclass
+class RunResult:
+    bag: Path | None
+    duration: float
+    status: str
+    reason: str
+    packs: dict[str, PackSummary]
+    messages: int
+    warnings: list[str] = field(default_factory=list)
+
+    def format(self) -> str:
+        lines = [f"program {self.status}{' (' + self.reason + ')' if self.reason else ''} "
+                 f"after {self.duration:.3f} s simulated; {self.messages} messages"
+                 + (f" -> {self.bag}" if self.bag else "")]
+        lines.append(f"{'pack':<6}{'peak torque':>14}{'at':>9}{'torque rise':>13}{'lock-up':>10}"
+                     f"{'slip time':>11}{'friction work':>15}{'peak power':>12}{'max plate T':>13}")
+        for k, s in self.packs.items():
+            def f(x: float, unit: str, fmt: str = ".3f") -> str:
+                return "-" if not math.isfinite(x) else f"{x:{fmt}} {unit}"
+            lines.append(f"{k:<6}{f(s.peak_torque, 'N·m', '.1f'):>14}{f(s.peak_time, 's'):>9}"
+                         f"{f(s.torque_rise_time, 's'):>13}{f(s.lock_up_time, 's'):>10}"
+                         f"{f(s.slip_time, 's'):>11}{f(s.friction_work / 1e3, 'kJ', '.2f'):>15}"
+                         f"{f(s.peak_friction_power / 1e3, 'kW', '.1f'):>12}"
+                         f"{f(s.max_temperature, '°C', '.1f'):>13}")
+        lines.extend(f"warning: {w}" for w in self.warnings)
+        return "\n".join(lines)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"bag": str(self.bag) if self.bag else None, "duration": self.duration,
+                "status": self.status, "reason": self.reason, "messages": self.messages,
+                "warnings": list(self.warnings),
+                "packs": {k: vars(s).copy() for k, s in self.packs.items()}}
+
+
+def _initial_commands(cfg: BenchConfig) -> Commands:
+    return Commands({k: 0.0 for k in cfg.packs}, 0.0, None, 0.0)
+
+
+def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, storage: str = "mcap",
+                seed: int = 0, force: bool = False, max_duration: float = 3600.0,
+                devices: BenchDevices | None = None) -> RunResult:
+    """Run ``program`` on the in-process bench; write a bag to ``out`` (None: no bag).
+
+    The bag is written into a temporary directory and moved to ``out`` only
+    when complete; an existing ``out`` is kept unless ``force``.
+    """
+    dev = devices or BenchDevices(cfg, seed=seed)
+    packs = cfg.packs
+    period = cfg.plant.device_period
+    ctl = cfg.controller
+    ex = ProgramExecutor(program, packs, cfg.ratios, _initial_commands(cfg))
+    summary = {k: PackSummary() for k in packs}
+    # schedule in device periods
+    every = {name: max(1, int(round(1.0 / (rate * period))))
+             for name, rate in (("fast", 1000.0), ("truth_temp", 100.0),
+                                ("ir", cfg.temperature_sensor.rate), ("status", ctl.status_rate),
+                                ("heartbeat", ctl.command_rate))}
+    every["fast"] = max(1, int(round(1.0 / (cfg.torque_speed_sensor.rate * period))))
+    every["pressure"] = max(1, int(round(1.0 / (cfg.pressure_sensor.rate * period))))
+    ctl_every = max(1, int(round(1.0 / (ctl.rate * period))))
+    max_steps = int(math.ceil(max_duration / period))
+    writer = BagWriter(out, storage=storage, force=force) if out is not None else None
+    rec = BenchRecording(writer, packs, dev.truth.names) if writer is not None else None
+    last_sent: dict[str, float] = {}
+    fast_every, ir_every, p_every = every["fast"], every["ir"], every["pressure"]
+    tt_every, status_every, hb_every = every["truth_temp"], every["status"], every["heartbeat"]
+    valves = [(k, dev.valves[k]) for k in packs]
+    plant = dev.plant
+    readings = dev.readings
+    efforts: dict[str, list[float]] = {k: [] for k in packs}
+    powers: dict[str, float] = {k: 0.0 for k in packs}
+    max_temp: dict[str, float] = dict(dev.truth.temperature)
+    pack_cols = [(k, 4 + i, efforts[k].append) for i, k in enumerate(packs)]
+    n = 0
+    try:
+        ex.start(0.0)
+        cmds = ex.update(dev.measurements())
+        prev_cmds = None
+        while True:
+            stamp = int(round(dev.t * NS)) if n else 0
+            # -- controller side (at t): commands as sent
+            if n % ctl_every == 0 and n:
+                cmds = ex.update(dev.measurements())
+            if rec is not None:
+                heartbeat = n % hb_every == 0
+                if heartbeat or cmds != prev_cmds:
+                    _record_commands(rec, stamp, cmds, last_sent, heartbeat)
+                    prev_cmds = cmds
+                if ex.status_changed or n % status_every == 0:
+                    st = ex.status
+                    rec.status(stamp, st.program, st.state, st.step_index, st.step_name, st.reason)
+            if ex.finished or n >= max_steps:
+                break
+            # -- bench side: one device period
+            dev.step(cmds)
+            n += 1
+            tr = dev.truth
+            if n % fast_every == 0:
+                dev.read_fast()
+            if n % ir_every == 0:
+                dev.read_temperatures()
+            if rec is not None:
+                stamp = int(round(tr.t * NS))
+                if n % fast_every == 0:
+                    rec.shaft("input", stamp, readings.speed["input"], readings.torque["input"])
+                    rec.shaft("output", stamp, readings.speed["output"], readings.torque["output"])
+                rec.truth_joints(stamp, tr.position, tr.velocity, tr.effort)
+                for k, v in valves:
+                    rec.pressure("truth", k, stamp, v.pressure)
+                if n % p_every == 0:
+                    for k in packs:
+                        rec.pressure("sensors", k, stamp, readings.pressure[k])
+                if n % tt_every == 0:
+                    for k in packs:
+                        rec.temperature("truth", k, stamp, tr.temperature[k])
+                if n % ir_every == 0:
+                    for k in packs:
+                        rec.temperature("sensors", k, stamp, readings.temperature[k])
+            eff = tr.effort
+            fp = plant.friction_power
+            temp = tr.temperature
+            for k, col, append in pack_cols:
+                append(eff[col])
+                if fp[k] > powers[k]:
+                    powers[k] = fp[k]
+                if temp[k] > max_temp[k]:
+                    max_temp[k] = temp[k]
+        if writer is not None:
+            writer.close()
+    except BaseException:
+        if writer is not None:
+            writer.abort()
+        raise
+    t0 = dev.t - n * period
+    st = ex.status
+    for k in packs:
+        s = summary[k]
+        e = [abs(x) for x in efforts[k]]
+        if e:
+            i_peak = max(range(len(e)), key=e.__getitem__)
+            s.peak_torque, s.peak_time = e[i_peak], t0 + (i_peak + 1) * period
+        s.peak_friction_power = powers[k]
+        s.max_temperature = max_temp[k]
+        s.friction_work = dev.plant.pack_work(k)
+        th = dev.plant.thermal[k]
+        s.heat_to_oil, s.heat_stored = th.heat_to_oil, th.heat_stored
+        if s.peak_torque > 0.0:
+            thr = 0.01 * s.peak_torque
+            s.torque_rise_time = t0 + (next(i for i, x in enumerate(e) if x > thr) + 1) * period
+            locks = [t for t in dev.plant.stuck_times(k) if t >= s.torque_rise_time]
+            if locks:
+                s.lock_up_time = locks[0]
+                s.slip_time = s.lock_up_time - s.torque_rise_time
+    warnings = []
+    if dev.brake.overpower_time > 0.0:
+        warnings.append(f"powder brake above its slip-power rating ({cfg.brake.max_slip_power / 1e3:.0f} kW) "
+                        f"for {dev.brake.overpower_time:.3f} s, peak {dev.brake.max_slip_power_seen / 1e3:.1f} kW")
+    for name, count in dev.saturation_counts().items():
+        if count:
+            warnings.append(f"sensor {name} out of range in {count} readings (flagged, values clipped)")
+    if n >= max_steps and not ex.finished:
+        warnings.append(f"stopped at the maximum duration of {max_duration:g} s before the program ended")
+    return RunResult(Path(out) if out is not None else None, dev.t, st.state, st.reason, summary,
+                     rec.count if rec is not None else 0, warnings)
+
+
+def _record_commands(rec: BenchRecording, stamp: int, cmds: Commands, last: dict[str, float],
+                     heartbeat: bool) -> None:
+    """Write command topics on change, and all of them at the heartbeat rate."""
+    values = {f"valve/{k}/command": v for k, v in cmds.valve.items()}
+    values["motor/speed_command"] = cmds.motor_speed
+    values["brake/current_command"] = cmds.brake_current
+    if cmds.motor_torque_limit is not None:
+        values["motor/torque_limit"] = cmds.motor_torque_limit
+    for rel, v in values.items():
+        if heartbeat or last.get(rel) != v:
+            rec.command(rel, stamp, v)
+            last[rel] = v

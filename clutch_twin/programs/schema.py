@@ -1,0 +1,418 @@
+"""Shift programs: the YAML schema and its strict validation.
+
+A program is a named sequence of steps run by
+:class:`clutch_twin.programs.executor.ProgramExecutor`::
+
+    name: engage
+    description: single engagement of k1
+    limits:                       # optional; abort when exceeded
+      max_plate_temperature: 300  # °C (measured), null = no limit
+      max_slip_time: 8.0          # s a commanded pack may slip, null = no limit
+      lock_threshold: 1.0         # rad/s; |slip| at or below counts as locked
+    steps:
+      - name: spin up
+        set:                      # applied at step start
+          motor_speed: 230.38     # rad/s, or {ramp_to: v, duration: s}
+          motor_torque_limit: 2000  # N·m
+          brake_current: 0.14     # A, or {ramp_to: v, duration: s}
+          valve: {k1: 0}          # per pack, 0 (drained) .. 1, or a ramp
+        wait: {time: 3.0}         # s
+      - name: engage
+        set: {valve: {k1: 1}}
+        wait:
+          until: {slip_below: {pack: k1, value: 0.5}, hold: 0.0}
+          timeout: 10.0           # s from step start; null/absent = no timeout
+          on_timeout: abort       # or continue (go to the next step)
+
+Conditions (one per ``until``): ``slip_below``/``slip_above`` ``{pack, value
+[rad/s]}`` compare ``|slip|``; ``pressure_below``/``pressure_above`` ``{pack,
+value [Pa]}``; ``temperature_below``/``temperature_above`` ``{pack, value
+[°C]}``; ``speed_below``/``speed_above`` ``{shaft: input|output, value
+[rad/s]}`` compare ``|speed|``.  ``below`` is ``<``, ``above`` is ``>``.
+``hold`` [s] asks the condition to stay true that long without interruption.
+A step without ``wait`` advances at once.
+
+Validation is strict: unknown keys, wrong types, negative times, valve values
+outside [0, 1], unknown packs and empty programs raise :class:`ProgramError`
+with the key path, e.g. ``steps[2].wait.until.slip_below.pack``.
+"""
+from __future__ import annotations
+
+import difflib
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence, Union
+
+from clutch_twin.config import read_yaml_file
+
+__all__ = [
+    "ProgramError", "Program", "Limits", "Step", "StepCommands", "Ramp", "Wait",
+    "Condition", "CONDITIONS", "load_program", "parse_program",
+]
+
+_PACK_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
+
+
+class ProgramError(Exception):
+    """A shift program is invalid (or does not fit the bench it is run on).
+
+    ``file`` names the program file, ``key`` the key path
+    (``steps[2].wait.until.slip_below.pack``) and ``reason`` the problem;
+    ``str()`` is ``"{file}: {key}: {reason}"``.
+    """
+
+    def __init__(self, file: str | Path, key: str, reason: str) -> None:
+        super().__init__(str(file), key, reason)
+        self.file = str(file)
+        self.key = key
+        self.reason = reason
+
+    def __str__(self) -> str:
+        return f"{self.file}: {self.key}: {self.reason}"
+
+
+@dataclass(frozen=True)
+class Ramp:
+    """Linear ramp from the value in force at step start to ``ramp_to`` over ``duration`` [s]."""
+
+    ramp_to: float
+    duration: float
+
+
+Setpoint = Union[float, Ramp]
+
+
+@dataclass(frozen=True)
+class StepCommands:
+    """Commands a step applies at its start; ``None`` (or an absent pack) keeps the value in force.
+
+    ``valve`` per pack [-] (0..1), ``motor_speed`` [rad/s],
+    ``motor_torque_limit`` [N·m], ``brake_current`` [A].
+    """
+
+    valve: dict[str, Setpoint] = field(default_factory=dict)
+    motor_speed: Setpoint | None = None
+    motor_torque_limit: float | None = None
+    brake_current: Setpoint | None = None
+
+
+# condition name -> (quantity, above, subject key, unit)
+CONDITIONS: dict[str, tuple[str, bool, str, str]] = {
+    "slip_below": ("slip", False, "pack", "rad/s"),
+    "slip_above": ("slip", True, "pack", "rad/s"),
+    "pressure_below": ("pressure", False, "pack", "Pa"),
+    "pressure_above": ("pressure", True, "pack", "Pa"),
+    "temperature_below": ("temperature", False, "pack", "°C"),
+    "temperature_above": ("temperature", True, "pack", "°C"),
+    "speed_below": ("speed", False, "shaft", "rad/s"),
+    "speed_above": ("speed", True, "shaft", "rad/s"),
+}
+SHAFTS = ("input", "output")
+
+
+@dataclass(frozen=True)
+class Condition:
+    """``quantity`` of ``subject`` (a pack, or shaft ``input``/``output``) below/above ``value``.
+
+    ``kind`` is the YAML name (``slip_below``...).  Slip and speed compare
+    magnitudes.  ``hold`` [s]: the condition must be true that long without
+    interruption.
+    """
+
+    kind: str
+    subject: str
+    value: float
+    hold: float = 0.0
+
+    @property
+    def quantity(self) -> str:
+        """``slip``, ``pressure``, ``temperature`` or ``speed``."""
+        return CONDITIONS[self.kind][0]
+
+    @property
+    def above(self) -> bool:
+        """True for ``*_above`` (``>``), False for ``*_below`` (``<``)."""
+        return CONDITIONS[self.kind][1]
+
+    @property
+    def unit(self) -> str:
+        return CONDITIONS[self.kind][3]
+
+    def describe(self) -> str:
+        """Human form, e.g. ``"slip_below k1 0.5 rad/s (hold 1 s)"``."""
+        text = f"{self.kind} {self.subject} {self.value:g} {self.unit}"
+        return f"{text} (hold {self.hold:g} s)" if self.hold > 0 else text
+
+
+@dataclass(frozen=True)
+class Wait:
+    """When a step ends: after ``time`` [s], or when ``until`` holds.
+
+    ``timeout`` [s] is counted from step start (``None``: wait indefinitely);
+    on timeout the program aborts (``on_timeout="abort"``) or goes on to the
+    next step (``"continue"``).
+    """
+
+    time: float | None = None
+    until: Condition | None = None
+    timeout: float | None = None
+    on_timeout: str = "abort"
+
+
+@dataclass(frozen=True)
+class Step:
+    """One program step: ``set`` applied at its start, then ``wait`` (``None``: advance at once)."""
+
+    name: str
+    set: StepCommands
+    wait: Wait | None = None
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Safety limits checked while the program runs (``None``: not checked).
+
+    ``max_plate_temperature`` [°C]: abort when any measured plate temperature
+    exceeds it.  ``max_slip_time`` [s]: abort when a pack whose valve command
+    is > 0 slips with ``|slip| > lock_threshold`` [rad/s] continuously for
+    longer than this.
+    """
+
+    max_plate_temperature: float | None = None
+    max_slip_time: float | None = None
+    lock_threshold: float = 1.0
+
+
+@dataclass(frozen=True)
+class Program:
+    """A validated shift program; ``source`` is the file it came from."""
+
+    name: str
+    description: str
+    limits: Limits
+    steps: tuple[Step, ...]
+    source: str = "<program>"
+
+    @property
+    def packs_used(self) -> set[str]:
+        """Packs the program commands or tests."""
+        used: set[str] = set()
+        for step in self.steps:
+            used.update(step.set.valve)
+            until = step.wait.until if step.wait else None
+            if until is not None and CONDITIONS[until.kind][2] == "pack":
+                used.add(until.subject)
+        return used
+
+
+# --------------------------------------------------------------------------- validation
+
+class _Parser:
+    """Strict reader of program data; every error names ``file`` and the key path."""
+
+    def __init__(self, file: str, packs: Sequence[str]) -> None:
+        self.file = file
+        self.packs = list(packs)
+
+    def error(self, key: str, reason: str) -> ProgramError:
+        return ProgramError(self.file, key, reason)
+
+    @staticmethod
+    def join(key: str, child: str) -> str:
+        return f"{key}.{child}" if key else child
+
+    def mapping(self, value: Any, key: str, allowed: Sequence[str],
+                required: Sequence[str] = ()) -> dict[str, Any]:
+        if not isinstance(value, dict):
+            raise self.error(key or "<top level>", f"expected a mapping, got {_show(value)}")
+        for k in value:
+            if not isinstance(k, str):
+                raise self.error(self.join(key, str(k)), "keys must be strings")
+            if k not in allowed:
+                close = difflib.get_close_matches(k, allowed, n=1, cutoff=0.6)
+                hint = f"did you mean {close[0]}? " if close else ""
+                raise self.error(self.join(key, k), f"unknown key ({hint}allowed: {', '.join(allowed)})")
+        for k in required:
+            if k not in value:
+                raise self.error(self.join(key, k), "missing (required)")
+        return value
+
+    def number(self, value: Any, key: str, unit: str, *, lo: float | None = None,
+               hi: float | None = None, lo_exclusive: bool = False) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.error(key, f"expected a number{'' if unit == '-' else f' [{unit}]'}, got {_show(value)}")
+        v = float(value)
+        if not math.isfinite(v):
+            raise self.error(key, f"must be finite, got {v!r}")
+        u = "" if unit == "-" else f" {unit}"
+        if lo is not None and (v <= lo if lo_exclusive else v < lo):
+            raise self.error(key, f"must be {'>' if lo_exclusive else '>='} {lo:g}{u}, got {v:g}")
+        if hi is not None and v > hi:
+            raise self.error(key, f"must be <= {hi:g}{u}, got {v:g}")
+        return v
+
+    def time(self, value: Any, key: str, *, positive: bool = False) -> float:
+        return self.number(value, key, "s", lo=0.0, lo_exclusive=positive)
+
+    def string(self, value: Any, key: str, *, choices: Sequence[str] | None = None) -> str:
+        if not isinstance(value, str):
+            raise self.error(key, f"expected a string, got {_show(value)}")
+        if choices is not None and value not in choices:
+            raise self.error(key, f"must be one of {', '.join(choices)}, got {value!r}")
+        return value
+
+    def pack(self, value: Any, key: str) -> str:
+        if not isinstance(value, str):
+            raise self.error(key, f"expected a pack name, got {_show(value)}")
+        if value not in self.packs:
+            known = ", ".join(self.packs) if self.packs else "none configured"
+            raise self.error(key, f"unknown pack {value!r} (packs: {known})")
+        return value
+
+    # ---- program parts
+
+    def program(self, data: Any) -> Program:
+        if data is None:
+            raise self.error("<top level>", "empty program")
+        top = self.mapping(data, "", ("name", "description", "limits", "steps"),
+                           required=("name", "steps"))
+        name = self.string(top["name"], "name")
+        if not name.strip():
+            raise self.error("name", "must not be empty")
+        description = self.string(top.get("description", ""), "description")
+        limits = self.limits(top["limits"], "limits") if "limits" in top else Limits()
+        steps_data = top["steps"]
+        if not isinstance(steps_data, list):
+            raise self.error("steps", f"expected a list of steps, got {_show(steps_data)}")
+        if not steps_data:
+            raise self.error("steps", "a program needs at least one step")
+        steps = tuple(self.step(s, f"steps[{i}]", i) for i, s in enumerate(steps_data))
+        return Program(name, description, limits, steps, self.file)
+
+    def limits(self, data: Any, key: str) -> Limits:
+        d = self.mapping(data, key, ("max_plate_temperature", "max_slip_time", "lock_threshold"))
+        temp = d.get("max_plate_temperature")
+        slip = d.get("max_slip_time")
+        return Limits(
+            max_plate_temperature=None if temp is None else self.number(
+                temp, self.join(key, "max_plate_temperature"), "°C", lo=-273.15, lo_exclusive=True),
+            max_slip_time=None if slip is None else self.time(
+                slip, self.join(key, "max_slip_time"), positive=True),
+            lock_threshold=self.number(d.get("lock_threshold", 1.0), self.join(key, "lock_threshold"),
+                                       "rad/s", lo=0.0, lo_exclusive=True),
+        )
+
+    def step(self, data: Any, key: str, index: int) -> Step:
+        d = self.mapping(data, key, ("name", "set", "wait"))
+        name = self.string(d["name"], self.join(key, "name")) if "name" in d else f"step {index}"
+        commands = self.commands(d["set"], self.join(key, "set")) if "set" in d else StepCommands()
+        wait = self.wait(d["wait"], self.join(key, "wait")) if "wait" in d else None
+        return Step(name, commands, wait)
+
+    def setpoint(self, value: Any, key: str, unit: str, *, lo: float | None = None,
+                 hi: float | None = None) -> Setpoint:
+        if isinstance(value, dict):
+            d = self.mapping(value, key, ("ramp_to", "duration"), required=("ramp_to", "duration"))
+            return Ramp(self.number(d["ramp_to"], self.join(key, "ramp_to"), unit, lo=lo, hi=hi),
+                        self.time(d["duration"], self.join(key, "duration")))
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            what = "a number" if unit == "-" else f"a number [{unit}]"
+            raise self.error(key, f"expected {what} or {{ramp_to, duration}}, got {_show(value)}")
+        return self.number(value, key, unit, lo=lo, hi=hi)
+
+    def commands(self, data: Any, key: str) -> StepCommands:
+        d = self.mapping(data, key, ("valve", "motor_speed", "motor_torque_limit", "brake_current"))
+        valve: dict[str, Setpoint] = {}
+        if "valve" in d:
+            vkey = self.join(key, "valve")
+            v = d["valve"]
+            if not isinstance(v, dict):
+                raise self.error(vkey, f"expected a mapping of pack: command, got {_show(v)}")
+            for pack, value in v.items():
+                pkey = self.join(vkey, str(pack))
+                self.pack(pack, pkey)
+                valve[pack] = self.setpoint(value, pkey, "-", lo=0.0, hi=1.0)
+        motor_speed = (self.setpoint(d["motor_speed"], self.join(key, "motor_speed"), "rad/s")
+                       if "motor_speed" in d else None)
+        torque_limit = (self.number(d["motor_torque_limit"], self.join(key, "motor_torque_limit"),
+                                    "N·m", lo=0.0)
+                        if "motor_torque_limit" in d else None)
+        brake = (self.setpoint(d["brake_current"], self.join(key, "brake_current"), "A", lo=0.0)
+                 if "brake_current" in d else None)
+        return StepCommands(valve, motor_speed, torque_limit, brake)
+
+    def wait(self, data: Any, key: str) -> Wait:
+        d = self.mapping(data, key, ("time", "until", "timeout", "on_timeout"))
+        if "time" in d and "until" in d:
+            raise self.error(key, "give either time or until, not both")
+        if "time" in d:
+            for extra in ("timeout", "on_timeout"):
+                if extra in d:
+                    raise self.error(self.join(key, extra), "only allowed with until")
+            return Wait(time=self.time(d["time"], self.join(key, "time")))
+        if "until" not in d:
+            raise self.error(key, "needs time or until")
+        until = self.condition(d["until"], self.join(key, "until"))
+        timeout = d.get("timeout")
+        if timeout is not None:
+            timeout = self.time(timeout, self.join(key, "timeout"), positive=True)
+        on_timeout = "abort"
+        if "on_timeout" in d:
+            on_timeout = self.string(d["on_timeout"], self.join(key, "on_timeout"),
+                                     choices=("abort", "continue"))
+            if timeout is None:
+                raise self.error(self.join(key, "on_timeout"), "needs a timeout")
+        return Wait(until=until, timeout=timeout, on_timeout=on_timeout)
+
+    def condition(self, data: Any, key: str) -> Condition:
+        d = self.mapping(data, key, (*CONDITIONS, "hold"))
+        kinds = [k for k in d if k in CONDITIONS]
+        if not kinds:
+            raise self.error(key, f"needs one condition ({', '.join(CONDITIONS)})")
+        if len(kinds) > 1:
+            raise self.error(key, f"only one condition per wait, got {', '.join(kinds)}")
+        kind = kinds[0]
+        hold = self.time(d["hold"], self.join(key, "hold")) if "hold" in d else 0.0
+        quantity, _, subject_key, unit = CONDITIONS[kind]
+        ckey = self.join(key, kind)
+        c = self.mapping(d[kind], ckey, (subject_key, "value"), required=(subject_key, "value"))
+        skey = self.join(ckey, subject_key)
+        if subject_key == "pack":
+            subject = self.pack(c["pack"], skey)
+        else:
+            subject = self.string(c["shaft"], skey, choices=SHAFTS)
+        magnitude = quantity in ("slip", "speed")
+        value = self.number(c["value"], self.join(ckey, "value"), unit,
+                            lo=0.0 if magnitude else None)
+        return Condition(kind, subject, value, hold)
+
+
+def _show(value: Any) -> str:
+    if value is None:
+        return "nothing (null)"
+    if isinstance(value, (dict, list)):
+        return f"a {type(value).__name__}"
+    return repr(value)
+
+
+def _check_packs(packs: Sequence[str], file: str) -> None:
+    if isinstance(packs, str):
+        raise ProgramError(file, "<packs>", f"expected a list of pack names, got {packs!r}")
+    for p in packs:
+        if not isinstance(p, str) or not _PACK_NAME.match(p):
+            raise ProgramError(file, "<packs>", f"invalid pack name {p!r}")
+
+
+def parse_program(data: Any, packs: Sequence[str], file: str = "<program>") -> Program:
+    """Validate parsed program YAML ``data`` against the bench's ``packs``."""
+    _check_packs(packs, file)
+    return _Parser(str(file), packs).program(data)
+
+
+def load_program(path: str | Path, packs: Sequence[str]) -> Program:
+    """Read and validate the program file at ``path`` for a bench with ``packs``."""
+    data = read_yaml_file(path, ProgramError)
+    return parse_program(data, packs, str(path))
+
