@@ -1,0 +1,135 @@
+"""Real-time factor of ``clutch-twin run`` (in-process bench), and a solve_ivp baseline.
+
+1. RTF (simulated seconds per wall second) of config/programs/engage.yaml and
+   hm1_to_hm2.yaml on config/hmcvt.yaml, writing the full bag (every DESIGN §3
+   topic at its rate), best of 3.  Goal (issue 3): RTF >= 20.
+2. The same engagement (engage.yaml timeline: valve k1 on at 3 s, run until 2 s
+   after lock-up) with the same device models (hydraulics, diesel, brake) at
+   the same 1 ms device period, but the 2-DoF driveline integrated by
+   scipy.integrate.solve_ivp (RK45) with a lock-up event, restarted every 1 ms
+   because the device inputs change every period.  Its tolerance is tightened
+   until its peak friction torque is within 0.5 % of ours.  Printed as a ratio.
+
+Run: .venv/bin/python benchmarks/run_speed.py
+"""
+from __future__ import annotations
+
+import math
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from scipy.integrate import solve_ivp
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from clutch_twin.bench.config_model import load_bench_config  # noqa: E402
+from clutch_twin.bench.runner import run_program  # noqa: E402
+from clutch_twin.physics.brake import PowderBrake  # noqa: E402
+from clutch_twin.physics.hydraulics import ClutchHydraulics  # noqa: E402
+from clutch_twin.physics.motor import DriveMotor  # noqa: E402
+from clutch_twin.programs.schema import load_program  # noqa: E402
+
+CONFIG = ROOT / "config" / "hmcvt.yaml"
+
+
+def rtf(program: str, record: bool) -> tuple[float, float, object]:
+    cfg = load_bench_config(CONFIG)
+    prog = load_program(ROOT / "config" / "programs" / program, cfg.packs)
+    best, result = math.inf, None
+    for _ in range(3):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            result = run_program(cfg, prog, Path(tmp) / "bag" if record else None)
+            best = min(best, time.perf_counter() - t0)
+    return result.duration / best, best, result
+
+
+def ivp_engagement(rtol: float) -> tuple[float, float, float]:
+    """(peak friction torque [N·m], simulated [s], wall [s]) of engage.yaml with solve_ivp."""
+    cfg = load_bench_config(CONFIG)
+    p, pk = cfg.plant, cfg.pack["k1"]
+    j1, j2 = p.motor_inertia + p.input_inertia, p.output_inertia + p.brake_inertia
+    rb, cgeo, law, drag = pk.ratio, pk.cgeo, pk.make_law(), pk.drag_coefficient
+    pk2 = cfg.pack["k2"]
+    valve, motor, brake = ClutchHydraulics(cfg.hydraulics["k1"]), DriveMotor(cfg.motor), PowderBrake(cfg.brake)
+    w_in = p.initial_input_speed
+    y = [w_in, (w_in - p.initial_slip) / rb]
+    dt, t, locked, t_lock, peak = 1e-3, 0.0, False, None, 0.0
+    t0 = time.perf_counter()
+    while t_lock is None or t < t_lock + 2.0 - 1e-9:
+        on = t >= 3.0 - 1e-9
+        fn = valve.step(dt, 1.0 if on else 0.0)
+        tm = motor.step(dt, y[0], 230.38, None)
+        tb = brake.step(dt, 0.14 if on else 0.0, y[1])
+
+        def drags(w):
+            return drag * (w[0] - rb * w[1]), pk2.drag_coefficient * (w[0] - pk2.ratio * w[1])
+
+        def brake_t(w):
+            return math.copysign(tb, w[1]) if w[1] != 0.0 else 0.0
+
+        if not locked:
+            def f(_t, w):
+                slip = w[0] - rb * w[1]
+                tf = cgeo * fn * law.mu(slip) * math.copysign(1.0, slip) if fn > 0 else 0.0
+                d1, d2 = drags(w)
+                return [(tm - tf - d1 - d2) / j1, (rb * (tf + d1) + pk2.ratio * d2 - brake_t(w)) / j2]
+
+            def lock(_t, w):
+                return w[0] - rb * w[1]
+            lock.terminal, lock.direction = True, -1
+            sol = solve_ivp(f, (t, t + dt), y, method="RK45", rtol=rtol, atol=rtol * 1e-3,
+                            events=lock if fn > 0 else None)
+            if fn > 0 and sol.t_events[0].size:
+                locked, t_lock = True, float(sol.t_events[0][0])
+                w = sol.y_events[0][0]
+                y = [float(w[0]), float(w[0]) / rb]
+                peak = max(peak, cgeo * fn * law.mu(0.0))
+                # finish the period locked
+                jeq = j1 + j2 / rb ** 2
+                y = [y[0] + (tm - tb / rb) / jeq * (t + dt - t_lock), 0.0]
+                y[1] = y[0] / rb
+            else:
+                y = [float(v) for v in sol.y[:, -1]]
+                if fn > 0:
+                    slip = y[0] - rb * y[1]
+                    peak = max(peak, cgeo * fn * law.mu(slip))
+        else:
+            jeq = j1 + j2 / rb ** 2
+            d2c = pk2.drag_coefficient * (1.0 - pk2.ratio / rb)
+            sol = solve_ivp(lambda _t, w: [(tm - tb / rb - d2c * w[0] * (1 - pk2.ratio / rb)) / jeq],
+                            (t, t + dt), [y[0]], method="RK45", rtol=rtol, atol=rtol * 1e-3)
+            y = [float(sol.y[0][-1]), float(sol.y[0][-1]) / rb]
+        t += dt
+    return peak, t, time.perf_counter() - t0
+
+
+def main() -> None:
+    print(f"machine: {platform.node()} {platform.machine()}, python {platform.python_version()}; "
+          f"best of 3 runs")
+    for program in ("engage.yaml", "hm1_to_hm2.yaml"):
+        r, wall, res = rtf(program, record=True)
+        print(f"{program:<16} with recording: {res.duration:.3f} s simulated in {wall:.3f} s wall, "
+              f"RTF {r:.1f} (goal >= 20), {res.messages} messages")
+        r2, wall2, _ = rtf(program, record=False)
+        print(f"{program:<16} without bag:    RTF {r2:.1f}")
+    _, wall_ours, ours = rtf("engage.yaml", record=False)
+    peak_ours = ours.packs["k1"].peak_torque
+    rtol = 1e-3
+    while True:
+        peak, sim, wall = ivp_engagement(rtol)
+        if abs(peak - peak_ours) <= 0.005 * peak_ours or rtol <= 1e-10:
+            break
+        rtol /= 10.0
+    print(f"solve_ivp (RK45 + lock-up event, restarted each 1 ms device period) at rtol {rtol:g}: "
+          f"peak {peak:.1f} N·m vs ours {peak_ours:.1f} N·m; {sim:.3f} s simulated in {wall:.3f} s, "
+          f"RTF {sim / wall:.1f}")
+    print(f"ratio RTF ours (no bag) / solve_ivp = {(ours.duration / wall_ours) / (sim / wall):.1f}")
+
+
+if __name__ == "__main__":
+    main()
