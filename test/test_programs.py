@@ -80,9 +80,10 @@ def test_engage_program_matches_the_hmcvt_study() -> None:
     assert prog.packs_used == {"k1"}
     spin, engage, hold = prog.steps
     assert spin.set.motor_speed == pytest.approx(2200 * math.pi / 30, abs=0.01)
-    assert 2500.0 * (spin.set.brake_current - 0.02) == pytest.approx(300.0)
+    assert spin.set.brake_current == 0.0          # the output coasts until the command
     assert spin.set.valve == {"k1": 0.0} and spin.wait.time == 3.0
     assert engage.set.valve == {"k1": 1.0}
+    assert 2500.0 * (engage.set.brake_current - 0.02) == pytest.approx(300.0)
     assert (engage.wait.until.kind, engage.wait.until.subject, engage.wait.until.value) == ("slip_below", "k1", 0.5)
     assert (engage.wait.timeout, engage.wait.on_timeout) == (10.0, "abort")
     assert hold.wait.time == 2.0

@@ -43,7 +43,7 @@ import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import TracebackType
-from typing import Any, Callable, Protocol
+from typing import Any, Callable, Protocol, Sequence
 
 import numpy as np
 import yaml
@@ -93,8 +93,12 @@ def qos_profile(reliability: str = "reliable", depth: int = QOS_DEPTH) -> dict[s
     }
 
 
+_YAML_DUMPER = getattr(yaml, "CSafeDumper", yaml.SafeDumper)
+
+
 def _dump_yaml(obj: Any) -> str:
-    return yaml.safe_dump(obj, default_flow_style=False, sort_keys=False, width=1 << 16)
+    return yaml.dump(obj, Dumper=_YAML_DUMPER, default_flow_style=False, sort_keys=False,
+                     width=1 << 16)
 
 
 @dataclass(frozen=True, slots=True)
@@ -121,6 +125,7 @@ class _Storage(Protocol):
     def add_channel(self, cid: int, sid: int, topic: str, msgtype: str, qos_yaml: str,
                     rihs01: str) -> None: ...
     def write(self, cid: int, stamp_ns: int, data: bytes) -> None: ...
+    def write_block(self, cid: int, stamps: np.ndarray, payloads: np.ndarray) -> None: ...
     def flush(self) -> None: ...
     def stats(self) -> _Stats: ...
     def close(self, metadata_yaml: str) -> None: ...
@@ -225,6 +230,26 @@ class _McapStorage:
                            f"and bytes): {exc}") from None
         self._idx_t[cid].append(stamp_ns)
         self._idx_o[cid].append(off)
+        if len(buf) >= self._chunk_size:
+            self._close_chunk()
+
+    def write_block(self, cid: int, stamps: np.ndarray, payloads: np.ndarray) -> None:
+        """Append ``len(stamps)`` messages of fixed size at once (rows of ``payloads``)."""
+        n, size = payloads.shape
+        rec = np.empty((n, 31 + size), dtype=np.uint8)
+        rec[:, 0] = 0x05
+        rec[:, 1:9] = np.frombuffer(struct.pack("<Q", 22 + size), dtype=np.uint8)
+        rec[:, 9:11] = np.frombuffer(_U16.pack(cid), dtype=np.uint8)
+        rec[:, 11:15] = 0
+        st = np.ascontiguousarray(stamps, dtype="<u8").view(np.uint8).reshape(n, 8)
+        rec[:, 15:23] = st
+        rec[:, 23:31] = st
+        rec[:, 31:] = payloads
+        buf = self._buf
+        off = len(buf)
+        buf += rec.tobytes()
+        self._idx_t[cid].extend(stamps.tolist())
+        self._idx_o[cid].extend(range(off, off + n * (31 + size), 31 + size))
         if len(buf) >= self._chunk_size:
             self._close_chunk()
 
@@ -390,6 +415,15 @@ class _Sqlite3Storage:
         rows.append((cid, stamp_ns, data))
         if len(rows) >= self.batch:
             self._insert()
+
+    def write_block(self, cid: int, stamps: np.ndarray, payloads: np.ndarray) -> None:
+        """Insert ``len(stamps)`` messages of fixed size (rows of ``payloads``)."""
+        self._insert()
+        size = payloads.shape[1]
+        flat = payloads.tobytes()
+        self._conn.executemany(
+            "INSERT INTO messages(topic_id, timestamp, data) VALUES (?, ?, ?)",
+            [(cid, t, flat[i * size:(i + 1) * size]) for i, t in enumerate(stamps.tolist())])
 
     def _insert(self) -> None:
         if self._rows:
@@ -572,6 +606,26 @@ class BagWriter:
         if handle.owner is not self:
             raise BagError(f"{self.path}: topic handle {handle!r} belongs to another bag")
         self._write(handle.id, stamp_ns, data)
+
+    def write_block(self, handle: TopicHandle, stamps_ns: Sequence[int] | np.ndarray,
+                    payloads: np.ndarray) -> None:
+        """Write many fixed-size serialized messages of one topic at once.
+
+        ``stamps_ns`` [ns] (N,) non-decreasing; ``payloads`` (N, size) uint8, one
+        serialized message per row.  Equivalent to N calls of :meth:`write`.
+        """
+        if handle.owner is not self:
+            raise BagError(f"{self.path}: topic handle {handle!r} belongs to another bag")
+        if self._closed:
+            raise BagError(f"{self.path}: the bag is closed")
+        stamps = np.asarray(stamps_ns, dtype=np.int64)
+        if payloads.dtype != np.uint8 or payloads.ndim != 2 or payloads.shape[0] != stamps.shape[0]:
+            raise BagError(f"{self.path}: write_block needs (N, size) uint8 payloads for N stamps")
+        if stamps.size == 0:
+            return
+        if stamps.min() < 0:
+            raise BagError(f"{self.path}: negative stamp in write_block")
+        self._storage.write_block(handle.id, stamps.astype(np.uint64), payloads)
 
     def flush(self) -> None:
         """Put everything written so far on disk (fsync), as far as the format allows.

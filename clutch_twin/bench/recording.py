@@ -1,60 +1,138 @@
-"""Writing the bench's topics (DESIGN §3) into a bag, serialized once with the fast encoders."""
+"""Writing the bench's topics (DESIGN §3) into a bag.
+
+The periodic topics (truth, sensors) have a fixed message layout, so their
+values are buffered per topic and serialized in blocks with
+:class:`~clutch_twin.bag.bulk.FixedLayout` (byte-identical to the scalar
+encoders); event topics (commands, e-stop, status) are encoded one by one.
+Everything buffered is written at least every ``window`` messages of a topic
+and on :meth:`BenchRecording.flush`.  The log time written into the bag equals
+the header stamp (simulated time in-process).
+"""
 from __future__ import annotations
 
 from typing import Mapping, Sequence
 
+import numpy as np
+
+from ..bag.bulk import FixedLayout
 from ..bag.messages import (JointStateEncoder, encode_bool, encode_float64, encode_fluid_pressure,
                             encode_status, encode_temperature)
 from ..bag.topics import STATUS_LEVELS, bench_topics, full_name
 from ..bag.writer import BagWriter
 
 
-class BenchRecording:
-    """Topic handles and encoders of every bench topic for one writer.
+class _Buffered:
+    """Stamps and float values of one fixed-layout topic awaiting serialization."""
 
-    ``write_*`` take the stamp in ns of the bench clock; the log time written
-    into the bag equals the stamp (simulated time in-process).
-    """
+    def __init__(self, layout: FixedLayout) -> None:
+        self.layout = layout
+        self.stamps: list[int] = []
+        self.values: list[float] = []
+
+
+class BenchRecording:
+    """Topic handles, encoders and block buffers of every bench topic for one writer."""
 
     def __init__(self, writer: BagWriter, packs: Sequence[str], joint_names: Sequence[str],
-                 namespace: str = "/bench") -> None:
+                 namespace: str = "/bench", window: int = 1000) -> None:
         self.writer = writer
+        self.window = window
         self.handles = {}
         for spec in bench_topics(packs):
             if spec.direction == "clock":
                 continue
             self.handles[spec.name] = writer.add_topic(full_name(spec.name, namespace), spec.msgtype)
-        self._truth = JointStateEncoder(list(joint_names))
-        self._shaft = {"input": JointStateEncoder(["input_shaft"]),
-                       "output": JointStateEncoder(["output_shaft"])}
+        n = len(joint_names)
+        truth = JointStateEncoder(list(joint_names))
+        shaft_in, shaft_out = JointStateEncoder(["input_shaft"]), JointStateEncoder(["output_shaft"])
+        joints = FixedLayout(lambda t, v: truth.encode(t, v[:n], v[n:2 * n], v[2 * n:]), 3 * n)
+        pressure = FixedLayout(lambda t, v: encode_fluid_pressure(t, v[0], v[1]), 2)
+        temperature = FixedLayout(lambda t, v: encode_temperature(t, v[0], v[1]), 2)
+        self._buf: dict[str, _Buffered] = {"truth/joint_states": _Buffered(joints)}
+        self._buf["sensors/torque_speed/input"] = _Buffered(
+            FixedLayout(lambda t, v: shaft_in.encode(t, (), v[:1], v[1:]), 2))
+        self._buf["sensors/torque_speed/output"] = _Buffered(
+            FixedLayout(lambda t, v: shaft_out.encode(t, (), v[:1], v[1:]), 2))
+        for k in packs:
+            for kind in ("truth", "sensors"):
+                self._buf[f"{kind}/pressure/{k}"] = _Buffered(pressure)
+                self._buf[f"{kind}/temperature/{k}"] = _Buffered(temperature)
+        self._events: list[tuple[int, str, bytes]] = []
+        self.packs = list(packs)
+        self._periodic: tuple | None = None
         self.count = 0
 
-    def _put(self, rel: str, stamp_ns: int, data: bytes) -> None:
-        self.writer.write(self.handles[rel], stamp_ns, data)
-        self.count += 1
+    # ------------------------------------------------------------ periodic
+    def period(self, stamp_ns: int, truth, readings, pressures: Sequence[float], fast: bool,
+               pressure: bool, truth_temp: bool, ir: bool) -> None:
+        """Everything periodic of one device period in one call (the in-process runner's hot path).
 
-    def truth_joints(self, stamp_ns: int, position: Sequence[float], velocity: Sequence[float],
-                     effort: Sequence[float]) -> None:
-        self._put("truth/joint_states", stamp_ns, self._truth.encode(stamp_ns, position, velocity, effort))
+        ``truth``: :class:`~clutch_twin.physics.drivetrain.Truth`; ``readings``:
+        :class:`~clutch_twin.bench.devices.Readings`; ``pressures``: true piston
+        pressure per pack [Pa] in pack order; the flags say which sampled topics
+        are due in this period.
+        """
+        bufs = self._periodic
+        if bufs is None:
+            bufs = self._periodic = self._bind()
+        (js, si, so, tp, sp, tt, st) = bufs
+        js[0].append(stamp_ns)
+        v = js[1]
+        v.extend(truth.position)
+        v.extend(truth.velocity)
+        v.extend(truth.effort)
+        for (stamps, vals), p in zip(tp, pressures):
+            stamps.append(stamp_ns)
+            vals.append(p)
+            vals.append(0.0)
+        if fast:
+            si[0].append(stamp_ns)
+            si[1].extend((readings.speed["input"], readings.torque["input"]))
+            so[0].append(stamp_ns)
+            so[1].extend((readings.speed["output"], readings.torque["output"]))
+        if pressure:
+            rp = readings.pressure
+            for (stamps, vals), k in zip(sp, self.packs):
+                stamps.append(stamp_ns)
+                vals.append(rp[k])
+                vals.append(0.0)
+        if truth_temp:
+            temp = truth.temperature
+            for (stamps, vals), k in zip(tt, self.packs):
+                stamps.append(stamp_ns)
+                vals.append(temp[k])
+                vals.append(0.0)
+        if ir:
+            rt = readings.temperature
+            for (stamps, vals), k in zip(st, self.packs):
+                stamps.append(stamp_ns)
+                vals.append(rt[k])
+                vals.append(0.0)
+        if len(js[0]) >= self.window:
+            self.flush_periodic()
 
-    def shaft(self, which: str, stamp_ns: int, speed: float, torque: float) -> None:
-        """``sensors/torque_speed/<which>``: velocity = speed [rad/s], effort = torque [N·m]."""
-        self._put(f"sensors/torque_speed/{which}", stamp_ns,
-                  self._shaft[which].encode(stamp_ns, (), (speed,), (torque,)))
+    def _bind(self) -> tuple:
+        b = self._buf
 
-    def pressure(self, kind: str, pack: str, stamp_ns: int, value: float, variance: float = 0.0) -> None:
-        """``kind`` = ``truth`` or ``sensors``; value [Pa]."""
-        self._put(f"{kind}/pressure/{pack}", stamp_ns, encode_fluid_pressure(stamp_ns, value, variance))
+        def pair(rel: str) -> tuple[list[int], list[float]]:
+            return b[rel].stamps, b[rel].values
+        ks = self.packs
+        return (pair("truth/joint_states"), pair("sensors/torque_speed/input"),
+                pair("sensors/torque_speed/output"),
+                [pair(f"truth/pressure/{k}") for k in ks], [pair(f"sensors/pressure/{k}") for k in ks],
+                [pair(f"truth/temperature/{k}") for k in ks], [pair(f"sensors/temperature/{k}") for k in ks])
 
-    def temperature(self, kind: str, pack: str, stamp_ns: int, value: float, variance: float = 0.0) -> None:
-        """``kind`` = ``truth`` or ``sensors``; value [degC]."""
-        self._put(f"{kind}/temperature/{pack}", stamp_ns, encode_temperature(stamp_ns, value, variance))
+    def flush_periodic(self) -> None:
+        """Serialize and write the buffered periodic topics."""
+        for rel, b in self._buf.items():
+            self._write_block(rel, b)
 
+    # -------------------------------------------------------------- events
     def command(self, rel: str, stamp_ns: int, value: float) -> None:
-        self._put(rel, stamp_ns, encode_float64(value))
+        self._events.append((stamp_ns, rel, encode_float64(value)))
 
     def estop(self, stamp_ns: int, value: bool) -> None:
-        self._put("estop", stamp_ns, encode_bool(value))
+        self._events.append((stamp_ns, "estop", encode_bool(value)))
 
     def status(self, stamp_ns: int, program: str, state: str, step: int, step_name: str,
                reason: str, hardware_id: str = "controller", extra: Mapping[str, str] | None = None) -> None:
@@ -62,4 +140,25 @@ class BenchRecording:
         values = {"step": str(step), "step_name": step_name, "state": state, "reason": reason}
         if extra:
             values.update(extra)
-        self._put("controller/status", stamp_ns, encode_status(program, level, state, hardware_id, values))
+        self._events.append((stamp_ns, "controller/status",
+                             encode_status(program, level, state, hardware_id, values)))
+
+    # --------------------------------------------------------------- output
+    def _write_block(self, rel: str, b: _Buffered) -> None:
+        n = len(b.stamps)
+        if not n:
+            return
+        stamps = np.array(b.stamps, dtype=np.int64)
+        values = np.array(b.values, dtype=np.float64).reshape(n, b.layout.n_values)
+        self.writer.write_block(self.handles[rel], stamps, b.layout.encode_many(stamps, values))
+        self.count += n
+        b.stamps.clear()
+        b.values.clear()
+
+    def flush(self) -> None:
+        """Serialize and write everything buffered."""
+        self.flush_periodic()
+        for stamp, rel, data in self._events:
+            self.writer.write(self.handles[rel], stamp, data)
+        self.count += len(self._events)
+        self._events.clear()

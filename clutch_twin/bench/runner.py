@@ -141,22 +141,8 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
             if n % ir_every == 0:
                 dev.read_temperatures()
             if rec is not None:
-                stamp = int(round(tr.t * NS))
-                if n % fast_every == 0:
-                    rec.shaft("input", stamp, readings.speed["input"], readings.torque["input"])
-                    rec.shaft("output", stamp, readings.speed["output"], readings.torque["output"])
-                rec.truth_joints(stamp, tr.position, tr.velocity, tr.effort)
-                for k, v in valves:
-                    rec.pressure("truth", k, stamp, v.pressure)
-                if n % p_every == 0:
-                    for k in packs:
-                        rec.pressure("sensors", k, stamp, readings.pressure[k])
-                if n % tt_every == 0:
-                    for k in packs:
-                        rec.temperature("truth", k, stamp, tr.temperature[k])
-                if n % ir_every == 0:
-                    for k in packs:
-                        rec.temperature("sensors", k, stamp, readings.temperature[k])
+                rec.period(int(round(tr.t * NS)), tr, readings, [v.pressure for _, v in valves],
+                           n % fast_every == 0, n % p_every == 0, n % tt_every == 0, n % ir_every == 0)
             eff = tr.effort
             fp = plant.friction_power
             temp = tr.temperature
@@ -167,6 +153,7 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
                 if temp[k] > max_temp[k]:
                     max_temp[k] = temp[k]
         if writer is not None:
+            rec.flush()
             writer.close()
     except BaseException:
         if writer is not None:

@@ -47,12 +47,16 @@ from typing import Any, Callable, Mapping, Sequence
 
 import numpy as np
 
-from .friction import ConstantFriction, FrictionLaw, TableFriction
+from .friction import ConstantFriction, FrictionLaw, StribeckFriction, TableFriction
 
 FORWARD, STUCK, BACKWARD, FREE = 1, 0, -1, 2
 MODE_NAMES = {FORWARD: "forward", STUCK: "stuck", BACKWARD: "backward", FREE: "free"}
 
 Input = "float | Callable[[float], float]"
+
+
+#: compiled per-mode steppers by source text (identical networks share them)
+_COMPILED: dict[str, Any] = {}
 
 
 class DrivelineError(ValueError):
@@ -460,16 +464,56 @@ class Driveline:
         2 zero crossing inside the candidate step (candidate in ``_scratch``).
         """
         n = len(self.nodes)
-        ns: dict[str, Any] = {"math": math}
+        ns: dict[str, Any] = {"math": math, "exp": math.exp}
         lines: list[str] = []
         emit = lines.append
         nf = len(self.frictions)
+        const = [not callable(u) for u in self._inputs]
+
+        def prologue() -> None:
+            """Read the state, and the inputs, which are constant during one call."""
+            emit("    phi = self.phi; w = self.w; work = self.work; u = self._inputs; out = self._scratch")
+            for i in range(n):
+                emit(f"    p{i} = phi[{i}]; w{i} = w[{i}]")
+            for idx, c in enumerate(const):
+                if c:
+                    emit(f"    U{idx} = u[{idx}]")
+            for k, (f, mode) in enumerate(zip(self.frictions, key)):
+                if const[f.input_index]:
+                    emit(f"    fn{k}c = {f.fn_max!r} * U{f.input_index}")
+                    if mode in (FORWARD, BACKWARD):
+                        emit(f"    cf{k} = {float(mode) * f.cgeo!r} * fn{k}c")
+                    if mode == STUCK:
+                        ns[f"mu0_{k}"] = f.law.mu
+                        emit(f"    cap{k} = {f.peak * f.cgeo!r} * fn{k}c * mu0_{k}(0.0) * (1.0 + 1e-9)")
+
+        def mu_expr(k: int, f: FrictionElement, wr: str) -> str:
+            """Inline the coefficient of immutable laws; call the law otherwise."""
+            law = f.law
+            if type(law) is ConstantFriction:
+                return repr(law.value)
+            if type(law) is StribeckFriction:
+                dmu, inv = law.mu_static - law.mu_slip, 1.0 / law.w_s
+                if law.sigma == 1.0:
+                    return f"({law.mu_slip!r} + {dmu!r} * exp(-abs({wr}) * {inv!r}))"
+                if law.sigma == 2.0:
+                    return f"({law.mu_slip!r} + {dmu!r} * exp(-({wr} * {inv!r}) ** 2))"
+                return f"({law.mu_slip!r} + {dmu!r} * exp(-(abs({wr}) * {inv!r}) ** {law.sigma!r}))"
+            ns[f"mu{k}"] = law.mu
+            return f"mu{k}({wr})"
+
         emit("def advance(t0, h, nmax, check, detect):")
-        emit("    phi = self.phi; w = self.w; work = self.work; u = self._inputs; out = self._scratch")
-        for i in range(n):
-            emit(f"    p{i} = phi[{i}]; w{i} = w[{i}]")
+        prologue()
         for k in range(nf):
             emit(f"    W{k} = work[{k}]")
+        # engagement changes of constant inputs: checked once per call
+        conds0 = []
+        for k, (f, mode) in enumerate(zip(self.frictions, key)):
+            if const[f.input_index]:
+                conds0.append(f"fn{k}c > 0.0" if mode == FREE else f"fn{k}c <= 0.0")
+        if conds0:
+            emit("    if check and (" + " or ".join(conds0) + "):")
+            emit("        return 0, 1")
 
         def store(indent: str) -> None:
             for i in range(n):
@@ -481,7 +525,7 @@ class Driveline:
             if callable(self._inputs[idx]):
                 ns[f"f{idx}"] = self._inputs[idx]
                 return f"f{idx}({tvar})"
-            return f"u[{idx}]"
+            return f"U{idx}"
 
         def torques(sfx: str, pv: str, wv: str, tvar: str, stage1: bool) -> None:
             """Emit node torques tq{i}{sfx} and friction powers P{k}{sfx}."""
@@ -501,11 +545,12 @@ class Driveline:
             for k, (f, mode) in enumerate(zip(self.frictions, key)):
                 wb = f"{wv}{f.b}" if f.rb == 1.0 else f"{f.rb!r} * {wv}{f.b}"
                 emit(f"        wr{k}{sfx} = {wb} - {wv}{f.a}" if f.a >= 0 else f"        wr{k}{sfx} = {wb}")
-                if stage1 or mode in (FORWARD, BACKWARD):
+                c = const[f.input_index]
+                if not c and (stage1 or mode in (FORWARD, BACKWARD)):
                     emit(f"        fn{k}{sfx} = {f.fn_max!r} * {inp(f.input_index, tvar)}")
                 if mode in (FORWARD, BACKWARD):
-                    ns[f"mu{k}"] = f.law.mu
-                    emit(f"        tau{k}{sfx} = {float(mode) * f.cgeo!r} * fn{k}{sfx} * mu{k}(wr{k}{sfx})")
+                    factor = f"cf{k}" if c else f"{float(mode) * f.cgeo!r} * fn{k}{sfx}"
+                    emit(f"        tau{k}{sfx} = {factor} * {mu_expr(k, f, f'wr{k}{sfx}')}")
                     emit(f"        P{k}{sfx} = tau{k}{sfx} * wr{k}{sfx}")
                     acc[f.b].append(f"- tau{k}{sfx}" if f.rb == 1.0 else f"- {f.rb!r} * tau{k}{sfx}")
                     if f.a >= 0:
@@ -535,16 +580,16 @@ class Driveline:
         conds = []
         row_of = {name: r for r, (_, name) in enumerate(rows)}
         for k, (f, mode) in enumerate(zip(self.frictions, key)):
-            if mode == FREE:
-                conds.append(f"fn{k}a > 0.0")
-            else:
-                conds.append(f"fn{k}a <= 0.0")
+            c = const[f.input_index]
+            if not c:
+                conds.append(f"fn{k}a > 0.0" if mode == FREE else f"fn{k}a <= 0.0")
             if mode == STUCK:
                 r = row_of[f.name]
                 terms = [f"{float(L[r, j])!r} * tq{j}a" for j in range(n) if L[r, j] != 0.0]
                 ns[f"mu0_{k}"] = f.law.mu
                 emit(f"            lam{k} = " + (" + ".join(terms) if terms else "0.0"))
-                conds.append(f"abs(lam{k}) > {f.peak * f.cgeo!r} * fn{k}a * mu0_{k}(0.0) * (1.0 + 1e-9)")
+                cap = f"cap{k}" if c else f"{f.peak * f.cgeo!r} * fn{k}a * mu0_{k}(0.0) * (1.0 + 1e-9)"
+                conds.append(f"abs(lam{k}) > {cap}")
         if conds:
             emit("            if " + " or ".join(conds) + ":")
             store("                ")
@@ -585,9 +630,7 @@ class Driveline:
         emit("    return k, 0")
         # sampler: accelerations and element torques at the current state
         emit("def sample(t):")
-        emit("    phi = self.phi; w = self.w; u = self._inputs")
-        for i in range(n):
-            emit(f"    p{i} = phi[{i}]; w{i} = w[{i}]")
+        prologue()
         emit("    if True:")
         torques("a", "p", "w", "t", True)
         accel("a", "a")
@@ -604,7 +647,12 @@ class Driveline:
         emit("        return [" + ", ".join(f"a{i}" for i in range(n)) + "], [" + ", ".join(taus) + "]")
         src = "\n".join(lines)
         ns["self"] = self
-        exec(compile(src, f"<driveline mode {self.describe_modes(key)}>", "exec"), ns)
+        code = _COMPILED.get(src)
+        if code is None:
+            if len(_COMPILED) > 512:
+                _COMPILED.clear()
+            code = _COMPILED[src] = compile(src, f"<driveline mode {self.describe_modes(key)}>", "exec")
+        exec(code, ns)
         return src, {"advance": ns["advance"], "sample": ns["sample"]}
 
     # ------------------------------------------------------------- physics

@@ -193,24 +193,32 @@ class Sensor:
             y = self._acc / self._acc_t
             self._acc = self._acc_t = 0.0
         else:
-            y = 0.0 if self.value is None else self.value
-        if self._next >= len(self._noise):
-            self._noise = self._rng.standard_normal(NOISE_BLOCK).tolist()
-            self._next = 0
-        x = y + self.noise_sigma * self._noise[self._next]
-        self._next += 1
-        if -self.dead_band < y < self.dead_band:
+            y = self.value
+            if y is None:
+                y = 0.0
+        i = self._next
+        noise = self._noise
+        if i >= len(noise):
+            noise = self._noise = self._rng.standard_normal(NOISE_BLOCK).tolist()
+            i = 0
+        self._next = i + 1
+        x = y + self.noise_sigma * noise[i]
+        db = self.dead_band
+        if db and -db < y < db:
             x = 0.0
-        if self.resolution > 0.0:
-            x = math.floor(x / self.resolution + 0.5) * self.resolution
+        res = self.resolution
+        if res > 0.0:
+            x = math.floor(x / res + 0.5) * res
         self.reading_count += 1
-        sat = not self.range_min <= y <= self.range_max
-        self.saturated = sat
-        if sat:
+        lo, hi = self.range_min, self.range_max
+        if lo <= y <= hi:
+            self.saturated = False
+        else:
+            self.saturated = True
             self.saturation_count += 1
-        if x > self.range_max:
-            return self.range_max
-        return self.range_min if x < self.range_min else x
+        if x > hi:
+            return hi
+        return lo if x < lo else x
 
 
 def torque_sensor(params: TorqueSpeedSensorParams, name: str, seed: int = 0) -> Sensor:

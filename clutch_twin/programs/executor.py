@@ -40,7 +40,7 @@ Semantics
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
 from clutch_twin.programs.schema import Condition, Program, ProgramError, Ramp, Setpoint, Step
@@ -73,7 +73,7 @@ class Commands:
     brake_current: float = 0.0
 
     def copy(self) -> Commands:
-        return replace(self, valve=dict(self.valve))
+        return Commands(dict(self.valve), self.motor_speed, self.motor_torque_limit, self.brake_current)
 
 
 def safe_commands(commands: Commands) -> Commands:

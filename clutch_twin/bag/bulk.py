@@ -1,0 +1,63 @@
+"""Vectorised serialization of many fixed-layout messages at once.
+
+A message type whose CDR layout does not change from message to message (a
+JointState with fixed joint names, a FluidPressure or Temperature with a fixed
+frame id) is a byte template with the stamp and the float64 fields at fixed
+offsets.  :class:`FixedLayout` finds those offsets from the scalar encoders of
+:mod:`clutch_twin.bag.messages` (so the bytes are identical to theirs, which the
+tests check) and fills N messages with numpy in one go.
+"""
+from __future__ import annotations
+
+from typing import Callable, Sequence
+
+import numpy as np
+
+_NS = 1_000_000_000
+
+
+class FixedLayout:
+    """Byte template of one message type with ``n_values`` float64 fields.
+
+    ``encode_one(stamp_ns, values) -> bytes`` is the scalar encoder; the
+    layout is derived by encoding two probe messages.
+    """
+
+    def __init__(self, encode_one: Callable[[int, Sequence[float]], bytes], n_values: int) -> None:
+        self.n_values = n_values
+        probe_a = [1.0e-300 * (i + 1) for i in range(n_values)]
+        probe_b = [-3.5e300 / (i + 2) for i in range(n_values)]
+        stamp_a, stamp_b = 1 * _NS + 2, 3 * _NS + 4
+        a = encode_one(stamp_a, probe_a)
+        b = encode_one(stamp_b, probe_b)
+        if len(a) != len(b):
+            raise ValueError("message layout is not fixed")
+        self.size = len(a)
+        self.template = np.frombuffer(a, dtype=np.uint8).copy()
+        self.value_offsets = []
+        for i, v in enumerate(probe_a):
+            key = np.array([v], dtype="<f8").tobytes()
+            off = a.find(key)
+            if off < 0 or b[off:off + 8] != np.array([probe_b[i]], dtype="<f8").tobytes():
+                raise ValueError(f"cannot locate value {i} in the message layout")
+            self.value_offsets.append(off)
+        sec = np.array([1], dtype="<i4").tobytes() + np.array([2], dtype="<u4").tobytes()
+        self.stamp_offset = a.find(sec)
+        if self.stamp_offset < 0:
+            raise ValueError("cannot locate the header stamp in the message layout")
+
+    def encode_many(self, stamps_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
+        """(N, size) uint8 rows: messages at ``stamps_ns`` [ns] with ``values`` (N, n_values)."""
+        stamps = np.asarray(stamps_ns, dtype=np.int64)
+        n = stamps.shape[0]
+        out = np.empty((n, self.size), dtype=np.uint8)
+        out[:] = self.template
+        sec, nsec = np.divmod(stamps, _NS)
+        so = self.stamp_offset
+        out[:, so:so + 4] = sec.astype("<i4").view(np.uint8).reshape(n, 4)
+        out[:, so + 4:so + 8] = nsec.astype("<u4").view(np.uint8).reshape(n, 4)
+        vals = np.ascontiguousarray(values, dtype="<f8").reshape(n, self.n_values)
+        raw = vals.view(np.uint8).reshape(n, self.n_values, 8)
+        for i, off in enumerate(self.value_offsets):
+            out[:, off:off + 8] = raw[:, i, :]
+        return out
