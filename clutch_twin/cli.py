@@ -30,8 +30,15 @@ def _run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     if out.exists() and not args.force:
         raise BagError(f"{out}: output exists; refusing to overwrite it (use --force to replace it)")
+    drive = None
+    if args.drive_from:
+        from .bench.drive import load_drive
+        specs = [s for s in (args.drive_topics or "").split(",") if s.strip()]
+        drive = load_drive(args.drive_from, specs, cfg.packs)
+    elif args.drive_topics:
+        raise ConfigError("--drive-topics", "--drive-from", "--drive-topics needs --drive-from BAG")
     result = run_program(cfg, program, out, storage=args.storage, seed=args.seed, force=args.force,
-                         max_duration=args.max_duration)
+                         max_duration=args.max_duration, drive=drive)
     (out / "clutch_twin_config.yaml").write_text(cfg.params.to_yaml())
     (out / "clutch_twin_summary.json").write_text(json.dumps(result.as_dict(), indent=2, default=str) + "\n")
     print(result.format())
@@ -49,6 +56,11 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     p.add_argument("--force", action="store_true", help="replace an existing --out bag once the new one is complete")
     p.add_argument("--max-duration", type=float, default=3600.0, help="stop after this simulated time [s]")
+    p.add_argument("--drive-from", metavar="BAG", help="bag (recorded or imported) whose traces replace "
+                   "device outputs, see --drive-topics")
+    p.add_argument("--drive-topics", metavar="SPEC[,SPEC]", help="truth|sensors/pressure/<k> (piston "
+                   "pressure), sensors/torque_speed/input or truth/joint_states:motor (drive speed), "
+                   "truth/joint_states:brake (brake torque)")
     p.set_defaults(func=_run)
 
 
@@ -63,7 +75,8 @@ _EXTERNAL = [
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="clutch-twin", description=__doc__.split("\n\n")[0])
+    parser = argparse.ArgumentParser(
+        prog="clutch-twin", description="clutch_twin: digital twin of a wet-clutch test bench (ROS 2 Jazzy).")
     sub = parser.add_subparsers(dest="command", required=True)
     _add_run(sub)
     for module, fn in _EXTERNAL:

@@ -123,10 +123,51 @@ def bench_config(pf: ParamsFile) -> BenchConfig:
     )
 
 
+#: parameter dataclasses of each device section: (key prefix pattern, class); "<k>" = a pack name
+SCHEMA: dict[str, list[tuple[str, type]]] = {
+    "solenoid_valve": [("<k>.", HydraulicParams)],
+    "clutch_plant": [("", PlantParams), ("<k>.", PackParams), ("<k>.thermal.", ThermalParams)],
+    "drive_motor": [("", DriveMotorParams)],
+    "powder_brake": [("", PowderBrakeParams)],
+    "torque_speed_sensor": [("", TorqueSpeedSensorParams)],
+    "pressure_sensor": [("", PressureSensorParams)],
+    "temperature_sensor": [("", TemperatureSensorParams)],
+    "controller": [("", ControllerParams)],
+}
+
+
+def schema_default(node: str, name: str, packs: Sequence[str]) -> tuple[bool, Any]:
+    """``(True, default)`` if ``node.name`` is a declared bench parameter, else ``(False, None)``."""
+    import dataclasses
+    for prefix, cls in SCHEMA.get(node, []):
+        for k in (packs if "<k>" in prefix else [""]):
+            lead = prefix.replace("<k>", k)
+            if not name.startswith(lead):
+                continue
+            rest = name[len(lead):]
+            for f in dataclasses.fields(cls):
+                if f.name == rest and f.metadata:
+                    default = f.default if f.default is not dataclasses.MISSING else f.default_factory()
+                    return True, default
+    return False, None
+
+
 def load_bench_config(path: str | Path, overrides: Sequence[str] = ()) -> BenchConfig:
-    """Load, override (``NODE.PARAM=VALUE``) and validate a bench params file."""
+    """Load, override (``NODE.PARAM=VALUE``) and validate a bench params file.
+
+    An override may name any declared parameter, also one the file leaves at
+    its default (it is added with the default's type, then overridden).
+    """
     pf = load_params_file(path)
     if overrides:
+        packs = pack_names(pf)
+        for item in overrides:
+            target = item.split("=", 1)[0].strip()
+            node, _, name = target.partition(".")
+            if node in SCHEMA and name and name not in pf.get(node):
+                known, default = schema_default(node, name, packs)
+                if known:
+                    pf.nodes.setdefault(node, {})[name] = default
         pf = apply_overrides(pf, overrides)
     return bench_config(pf)
 

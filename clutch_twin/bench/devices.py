@@ -13,7 +13,7 @@ last received; the ROS nodes wrap the same models one per process.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Mapping
+from typing import Mapping
 
 from ..physics.brake import PowderBrake
 from ..physics.drivetrain import Drivetrain, Truth
@@ -22,6 +22,7 @@ from ..physics.motor import DriveMotor
 from ..physics.sensors import pressure_sensor, speed_sensor, temperature_sensor, torque_sensor
 from ..programs.executor import Commands, Measurements
 from .config_model import BenchConfig
+from .drive import DriveTraces
 
 
 @dataclass
@@ -53,7 +54,7 @@ class BenchDevices:
                                     for k in self.packs}
         self.readings = Readings()
         self.estopped = False
-        self.pressure_override: dict[str, Callable[[float], float]] = {}
+        self.drive = DriveTraces()
         self.truth: Truth = self.plant.truth()
         self._update_sensors(self.period)
         self.read_fast()
@@ -76,15 +77,19 @@ class BenchDevices:
         dt = self.period
         valve_cmd = cmd.valve
         forces = {}
+        drive = self.drive
         t_end = self.plant.t + dt
         for k, v in self.valves.items():
             v.step(dt, 0.0 if self.estopped else valve_cmd.get(k, 0.0))
-            if k in self.pressure_override:
-                v.impose_pressure(self.pressure_override[k](t_end))
+            if k in drive.pressure:
+                v.impose_pressure(drive.pressure[k](t_end))
             forces[k] = v.normal_force
         w_in, w_out = self.plant.speeds()
-        tm = self.motor.step(dt, w_in, cmd.motor_speed, cmd.motor_torque_limit)
+        speed_cmd = cmd.motor_speed if drive.motor_speed is None else drive.motor_speed(t_end)
+        tm = self.motor.step(dt, w_in, speed_cmd, cmd.motor_torque_limit)
         tb = self.brake.step(dt, cmd.brake_current, w_out)
+        if drive.brake_torque is not None:
+            tb = drive.brake_torque(t_end)
         self.plant.step(tm, tb, forces)
         self.truth = self.plant.truth()
         self._update_sensors(dt)

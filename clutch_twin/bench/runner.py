@@ -19,6 +19,7 @@ from ..programs.executor import Commands, ProgramExecutor
 from ..programs.schema import Program
 from .config_model import BenchConfig
 from .devices import BenchDevices
+from .drive import DriveTraces
 from .recording import BenchRecording
 
 NS = 1_000_000_000
@@ -79,13 +80,15 @@ def _initial_commands(cfg: BenchConfig) -> Commands:
 
 def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, storage: str = "mcap",
                 seed: int = 0, force: bool = False, max_duration: float = 3600.0,
-                devices: BenchDevices | None = None) -> RunResult:
+                devices: BenchDevices | None = None, drive: DriveTraces | None = None) -> RunResult:
     """Run ``program`` on the in-process bench; write a bag to ``out`` (None: no bag).
 
     The bag is written into a temporary directory and moved to ``out`` only
     when complete; an existing ``out`` is kept unless ``force``.
     """
     dev = devices or BenchDevices(cfg, seed=seed)
+    if drive is not None:
+        dev.drive = drive
     packs = cfg.packs
     period = cfg.plant.device_period
     ctl = cfg.controller
