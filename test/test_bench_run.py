@@ -269,3 +269,33 @@ def test_failed_run_leaves_no_partial_bag(tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="simulated crash"):
         run_program(cfg, prog, tmp_path / "bag")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_set_accepts_a_declared_parameter_the_file_leaves_at_its_default():
+    cfg = load_bench_config(HMCVT, ["drive_motor.rated_power=90e3", "clutch_plant.k2.thermal.steel_plates=5"])
+    assert cfg.motor.rated_power == 90e3
+    assert cfg.thermal["k2"].steel_plates == 5
+
+
+@pytest.mark.parametrize("override, match", [
+    ("clutch_plant.k1.mu_slipp=0.1", "unknown parameter"),
+    ("solenoid_valve.k1.line_pressure=high", "expected a number"),
+    ("wheel.k1.mu_slip=0.1", "unknown node"),
+    ("clutch_plant.k1.mu_slip", "NODE.PARAM=VALUE"),
+])
+def test_bad_set_is_a_config_error_naming_the_key(override, match):
+    from clutch_twin.config import ConfigError
+    with pytest.raises(ConfigError, match=match):
+        load_bench_config(HMCVT, [override])
+
+
+def test_single_clutch_config_has_the_separation_study_pack():
+    cfg = load_bench_config(ROOT / "config" / "single_clutch.yaml")
+    pack = cfg.pack["k1"]
+    assert cfg.packs == ["k1"]
+    assert pack.friction_surfaces == 12                      # 6 friction plates x 2 faces
+    assert cfg.thermal["k1"].steel_plates == 7 and cfg.thermal["k1"].friction_plates == 6
+    assert pack.mean_radius == pytest.approx(0.0583, abs=1e-4)   # PHYSICS 2.3
+    assert pack.face_area == pytest.approx(5.446e-3, rel=1e-3)
+    r = run_program(cfg, load_program(ROOT / "config" / "programs" / "separation.yaml", cfg.packs), None)
+    assert r.status == "done" and r.packs["k1"].friction_work > 0
