@@ -25,6 +25,8 @@
 /**:
   ros__parameters:
     packs: [k1, k2]
+    device_period: 1.0e-3          # s; devices step and 1 kHz topics are sampled at this period
+    watchdog_timeout: 0.2          # s; no command for this long while a program runs -> safe state
 
 /**/solenoid_valve:
   ros__parameters:
@@ -62,7 +64,6 @@
 /**/clutch_plant:
   ros__parameters:
     physics_step: 1.0e-4           # s
-    device_period: 1.0e-3          # s
     motor_inertia: 0.3             # kg·m²; engine flywheel   } I1 = 0.5 (PHYSICS 3.5)
     input_inertia: 0.2             # kg·m²; input shaft, drums }
     output_inertia: 5.7            # kg·m²; output side       } I2 = 1.5 at k1 (PHYSICS 3.5):

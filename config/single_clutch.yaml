@@ -6,6 +6,8 @@
 /**:
   ros__parameters:
     packs: [k1]
+    device_period: 1.0e-3          # s
+    watchdog_timeout: 0.2          # s
 
 /**/solenoid_valve:
   ros__parameters:
@@ -29,7 +31,6 @@
 /**/clutch_plant:
   ros__parameters:
     physics_step: 1.0e-4
-    device_period: 1.0e-3
     motor_inertia: 0.35            # kg·m²; [ASSUMED] 45 kW motor rotor
     input_inertia: 0.05            # kg·m²; [ASSUMED] couplings, shaft, drum
     output_inertia: 0.05           # kg·m²; [ASSUMED] hub, shaft, sensor

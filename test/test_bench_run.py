@@ -299,3 +299,31 @@ def test_single_clutch_config_has_the_separation_study_pack():
     assert pack.face_area == pytest.approx(5.446e-3, rel=1e-3)
     r = run_program(cfg, load_program(ROOT / "config" / "programs" / "separation.yaml", cfg.packs), None)
     assert r.status == "done" and r.packs["k1"].friction_work > 0
+
+
+@pytest.mark.parametrize("override, reason", [
+    ("clutch_plant.interlock_temperature=62.0", "plate over-temperature: pack k1"),
+    ("clutch_plant.interlock_speed=200.0", "over-speed: input shaft"),
+    ("powder_brake.max_slip_power=5e3", "brake slip power"),
+])
+def test_interlock_puts_the_bench_in_its_safe_state_and_says_why(override, reason):
+    cfg = load_bench_config(HMCVT, [override])
+    dev = BenchDevices(cfg)
+    r = run_program(cfg, load_program(ENGAGE, cfg.packs), None, devices=dev)
+    assert r.status == "aborted" and reason in r.reason
+    assert dev.estopped and dev.motor.estopped
+    for _ in range(300):                         # the valves drain (gradually), no motor torque
+        dev.step(Commands({"k1": 1.0, "k2": 0.0}, 230.0, None, 0.14))
+    assert dev.valves["k1"].normal_force == 0.0 and dev.truth.effort[0] <= 0.0
+
+
+def test_interlock_is_recorded_as_estop_and_aborted_status(tmp_path):
+    from clutch_twin.bag.reader import read_topics
+    out = tmp_path / "bag"
+    code = main(["run", "--config", str(HMCVT), "--program", str(ENGAGE), "--out", str(out),
+                 "--set", "clutch_plant.interlock_temperature=62.0"])
+    assert code == 1
+    data = read_topics(out, ["/bench/estop", "/bench/controller/status"])
+    assert data["/bench/estop"].fields["data"].tolist() == [True]
+    last = data["/bench/controller/status"].fields["messages"][-1]
+    assert last["message"] == "aborted" and "over-temperature" in str(last)

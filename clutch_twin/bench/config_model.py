@@ -25,9 +25,21 @@ from ..physics.drivetrain import PlantParams
 from ..physics.hydraulics import HydraulicParams
 from ..physics.motor import DriveMotorParams
 from ..physics.pack import PackParams
-from ..physics.params import param
+from ..physics.params import ParamError, param
 from ..physics.sensors import PressureSensorParams, TemperatureSensorParams, TorqueSpeedSensorParams
 from ..physics.thermal import ThermalParams
+
+
+@dataclass
+class CommonParams:
+    """Parameters every node shares (params file: ``/**``)."""
+
+    packs: list[str] = param(["k1"], "-", "names of the clutch packs, e.g. [k1, k2]")
+    device_period: float = param(1e-3, "s", "period at which the devices step and the 1 kHz topics "
+                                 "are sampled", min=1e-4, max=0.01)
+    watchdog_timeout: float = param(0.2, "s", "while a program is active, no command for this long "
+                                    "puts the bench in its safe state (DDS wiring)", min=0.0,
+                                    min_exclusive=True)
 
 
 @dataclass
@@ -49,6 +61,7 @@ class BenchConfig:
     path: str
     params: ParamsFile
     packs: list[str]
+    common: CommonParams
     plant: PlantParams
     pack: dict[str, PackParams]
     thermal: dict[str, ThermalParams]
@@ -87,9 +100,7 @@ def bench_config(pf: ParamsFile) -> BenchConfig:
     """Validate every device section of ``pf`` into a :class:`BenchConfig`."""
     path = pf.path
     packs = pack_names(pf)
-    for key in pf.common:
-        if key != "packs":
-            raise ConfigError(path, f"/**.{key}", "unknown common parameter (known: packs)")
+    common = build(CommonParams, pf.common, file=path, prefix="/**")
     per, top = _per_pack(pf, "solenoid_valve", packs)
     if top:
         key = next(iter(top))
@@ -98,6 +109,10 @@ def bench_config(pf: ParamsFile) -> BenchConfig:
     hydraulics = {k: build(HydraulicParams, per[k], file=path, prefix=f"solenoid_valve.{k}") for k in packs}
     per, top = _per_pack(pf, "clutch_plant", packs)
     plant = build(PlantParams, top, file=path, prefix="clutch_plant")
+    try:
+        plant.substeps(common.device_period)
+    except ParamError as exc:
+        raise ConfigError(path, "/**.device_period", exc.reason) from None
     if plant.initial_slip_pack and plant.initial_slip_pack not in packs:
         raise ConfigError(path, "clutch_plant.initial_slip_pack",
                           f"unknown pack {plant.initial_slip_pack!r} (packs: {', '.join(packs)})")
@@ -112,7 +127,7 @@ def bench_config(pf: ParamsFile) -> BenchConfig:
         return build(cls, pf.nodes.get(node, {}), file=path, prefix=node)
 
     return BenchConfig(
-        path=path, params=pf, packs=packs, plant=plant, pack=pack, thermal=thermal,
+        path=path, params=pf, packs=packs, common=common, plant=plant, pack=pack, thermal=thermal,
         hydraulics=hydraulics,
         motor=section("drive_motor", DriveMotorParams),
         brake=section("powder_brake", PowderBrakeParams),

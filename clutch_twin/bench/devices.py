@@ -40,11 +40,11 @@ class BenchDevices:
     def __init__(self, cfg: BenchConfig, seed: int = 0) -> None:
         self.cfg = cfg
         self.packs = list(cfg.packs)
-        self.period = cfg.plant.device_period
+        self.period = cfg.common.device_period
         self.valves = {k: ClutchHydraulics(cfg.hydraulics[k]) for k in self.packs}
         self.motor = DriveMotor(cfg.motor)
         self.brake = PowderBrake(cfg.brake)
-        self.plant = Drivetrain(cfg.plant, cfg.pack, cfg.thermal)
+        self.plant = Drivetrain(cfg.plant, cfg.pack, cfg.thermal, self.period)
         ts = cfg.torque_speed_sensor
         self.speed_sensors = {s: speed_sensor(ts, f"{s}_shaft", seed) for s in ("input", "output")}
         self.torque_sensors = {s: torque_sensor(ts, f"{s}_shaft", seed) for s in ("input", "output")}
@@ -54,6 +54,7 @@ class BenchDevices:
                                     for k in self.packs}
         self.readings = Readings()
         self.estopped = False
+        self._overpower = 0.0
         self.drive = DriveTraces()
         self.truth: Truth = self.plant.truth()
         self._update_sensors(self.period)
@@ -93,6 +94,24 @@ class BenchDevices:
         self.plant.step(tm, tb, forces)
         self.truth = self.plant.truth()
         self._update_sensors(dt)
+
+    def interlock(self) -> str | None:
+        """Why the bench must go to its safe state now (plate over-temperature, over-speed,
+        brake slip power above its rating for longer than the trip time), or None."""
+        p = self.cfg.plant
+        for k, temp in self.truth.temperature.items():
+            if temp > p.interlock_temperature:
+                return (f"plate over-temperature: pack {k} at {temp:.1f} °C > "
+                        f"{p.interlock_temperature:g} °C")
+        for name, w in (("input", self.truth.velocity[1]), ("output", self.truth.velocity[2])):
+            if abs(w) > p.interlock_speed:
+                return f"over-speed: {name} shaft at {w:.1f} rad/s > {p.interlock_speed:g} rad/s"
+        b = self.brake
+        self._overpower = self._overpower + self.period if b.slip_power_exceeded else 0.0
+        if self._overpower > self.cfg.brake.overpower_trip_time:
+            return (f"brake slip power {b.slip_power / 1e3:.1f} kW above its "
+                    f"{self.cfg.brake.max_slip_power / 1e3:g} kW rating for {self._overpower:.3f} s")
+        return None
 
     def _update_sensors(self, dt: float) -> None:
         tr = self.truth

@@ -90,7 +90,7 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
     if drive is not None:
         dev.drive = drive
     packs = cfg.packs
-    period = cfg.plant.device_period
+    period = cfg.common.device_period
     ctl = cfg.controller
     ex = ProgramExecutor(program, packs, cfg.ratios, _initial_commands(cfg))
     summary = {k: PackSummary() for k in packs}
@@ -139,6 +139,14 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
             dev.step(cmds)
             n += 1
             tr = dev.truth
+            if not dev.estopped:
+                reason = dev.interlock()
+                if reason is not None:
+                    dev.estop()
+                    ex.abort(f"interlock: {reason}", tr.t)
+                    cmds = ex.update(dev.measurements())
+                    if rec is not None:
+                        rec.estop(int(round(tr.t * NS)), True)
             if n % fast_every == 0:
                 dev.read_fast()
             if n % ir_every == 0:

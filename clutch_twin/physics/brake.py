@@ -57,6 +57,8 @@ class PowderBrakeParams:
     time_constant: float = param(0.1, "s", "coil time constant tau_e (PHYSICS 3.5)", min=0.0)
     max_slip_power: float = param(45.0e3, "W", "permissible slip power T_b*|w| (CZ-500)",
                                   min=0.0, min_exclusive=True)
+    overpower_trip_time: float = param(0.5, "s", "slip power above max_slip_power for longer than "
+                                       "this trips the bench interlock (0: at once)", min=0.0)
 
     def check(self) -> None:
         """Cross-field rule: the rated current must produce more than the residual torque."""

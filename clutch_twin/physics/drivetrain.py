@@ -32,8 +32,6 @@ class PlantParams:
 
     physics_step: float = param(1e-4, "s", "driveline integration step (<= 0.1 ms)",
                                 min=1e-6, max=1e-4)
-    device_period: float = param(1e-3, "s", "period at which device torques and forces are updated "
-                                 "and truth is sampled", min=1e-4, max=0.01)
     motor_inertia: float = param(0.3, "kg*m^2", "drive motor / engine rotor inertia", min=0.0)
     input_inertia: float = param(0.2, "kg*m^2", "input shaft and pack drums", min=0.0)
     output_inertia: float = param(1.2, "kg*m^2", "output shaft, pack hubs reflected, load side", min=0.0)
@@ -43,16 +41,24 @@ class PlantParams:
                                 "ratio times output speed); sets the initial output speed")
     initial_slip_pack: str = param("", "-", "pack whose initial slip is initial_slip ('' = output "
                                    "starts at input speed / ratio of the first pack)")
+    interlock_temperature: float = param(350.0, "degC", "plate over-temperature interlock: above it "
+                                         "the bench goes to its safe state (IR sensor top: 380 degC)")
+    interlock_speed: float = param(550.0, "rad/s", "over-speed interlock on either shaft (5250 r/min)",
+                                   min=0.0, min_exclusive=True)
 
     def check(self) -> None:
         if self.motor_inertia + self.input_inertia <= 0.0:
             raise ParamError("input_inertia", "motor_inertia + input_inertia must be > 0")
         if self.output_inertia + self.brake_inertia <= 0.0:
             raise ParamError("output_inertia", "output_inertia + brake_inertia must be > 0")
-        n = self.device_period / self.physics_step
-        if abs(n - round(n)) > 1e-9:
-            raise ParamError("device_period", f"must be a whole number of physics steps "
-                                              f"({self.physics_step:g} s), got {self.device_period:g} s")
+
+    def substeps(self, device_period: float) -> int:
+        """Physics steps per device period; ParamError unless a whole number."""
+        n = device_period / self.physics_step
+        if n < 1.0 - 1e-9 or abs(n - round(n)) > 1e-9:
+            raise ParamError("physics_step", f"device period {device_period:g} s must be a whole "
+                                             f"number of physics steps ({self.physics_step:g} s)")
+        return int(round(n))
 
 
 JOINTS_FIXED = ("motor", "input_shaft", "output_shaft", "brake")
@@ -73,7 +79,7 @@ class Drivetrain:
     """The bench's mechanical plant: driveline, packs and their plate temperatures."""
 
     def __init__(self, plant: PlantParams, packs: Mapping[str, PackParams],
-                 thermal: Mapping[str, ThermalParams]) -> None:
+                 thermal: Mapping[str, ThermalParams], device_period: float = 1e-3) -> None:
         if not packs:
             raise ValueError("the drivetrain needs at least one pack")
         self.params = plant
@@ -99,7 +105,8 @@ class Drivetrain:
                                  "friction": ConstantFriction(1.0), "fn": 0.0}},
         }
         self.driveline = Driveline(spec, dt=plant.physics_step)
-        self.substeps = int(round(plant.device_period / plant.physics_step))
+        self.device_period = device_period
+        self.substeps = plant.substeps(device_period)
         self._k = {k: self.driveline.friction_index(k) for k in self.names}
         self._kb = self.driveline.friction_index("brake")
         dl = self.driveline
@@ -132,7 +139,7 @@ class Drivetrain:
             nf[k] = fn
             dl.set_input_value(slot, fn)
         dl.step(self.substeps)
-        period = self.params.device_period
+        period = self.device_period
         for k in self.names:
             w = dl.work[self._k[k]]
             p = (w - self._work_prev[k]) / period
