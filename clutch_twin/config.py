@@ -70,13 +70,8 @@ _PARAM_TOKEN = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 T = TypeVar("T")
 
 
-class ConfigError(Exception):
-    """A configuration file (or override) is wrong.
-
-    ``file`` names the file, ``key`` the offending key (dotted parameter path,
-    ``line N`` for syntax errors, ``--set`` for malformed overrides) and
-    ``reason`` says what is wrong.  ``str()`` is ``"{file}: {key}: {reason}"``.
-    """
+class LocatedError(Exception):
+    """Bad input located by file and key: ``str()`` is ``"{file}: {key}: {reason}"``."""
 
     def __init__(self, file: str | Path, key: str, reason: str) -> None:
         super().__init__(str(file), key, reason)
@@ -86,6 +81,15 @@ class ConfigError(Exception):
 
     def __str__(self) -> str:
         return f"{self.file}: {self.key}: {self.reason}"
+
+
+class ConfigError(LocatedError):
+    """A configuration file (or override) is wrong.
+
+    ``file`` names the file, ``key`` the offending key (dotted parameter path,
+    ``line N`` for syntax errors, ``--set`` for malformed overrides) and
+    ``reason`` says what is wrong.
+    """
 
 
 # --------------------------------------------------------------------------- YAML

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import yaml
 
-from clutch_twin.bag.reader import BagReadError
+from clutch_twin.bag.reader import BagReadError, check_bag_path
 
 _REC = struct.Struct("<BQ")
 _U32 = struct.Struct("<I")
@@ -154,13 +154,7 @@ def bag_info(path: Path | str) -> BagInfo:
     from rosbags.rosbag2 import Reader
 
     path = Path(path)
-    if not path.exists():
-        raise BagReadError(f"{path}: no such bag (neither a bag directory nor a file)")
-    if path.is_dir() and not (path / "metadata.yaml").exists():
-        raise BagReadError(f"{path}: not a readable rosbag2 bag: metadata.yaml is missing "
-                           "(an unfinished recording? `ros2 bag reindex` can recreate it)")
-    if path.is_file() and path.suffix not in (".mcap", ".db3"):
-        raise BagReadError(f"{path}: not a rosbag2 bag (expected a directory, .mcap or .db3)")
+    check_bag_path(path)
     version: int | None
     if path.is_dir():
         try:

@@ -36,13 +36,8 @@ _CLOCK_PACK = struct.Struct("<4siI").pack
 _BOOL_TRUE = ENCAPSULATION + b"\x01"
 _BOOL_FALSE = ENCAPSULATION + b"\x00"
 
-FLOAT64_TYPE = "std_msgs/msg/Float64"
-BOOL_TYPE = "std_msgs/msg/Bool"
-JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
-FLUID_PRESSURE_TYPE = "sensor_msgs/msg/FluidPressure"
-TEMPERATURE_TYPE = "sensor_msgs/msg/Temperature"
-CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
-STATUS_TYPE = "diagnostic_msgs/msg/DiagnosticStatus"
+from .topics import (BOOL_TYPE, CLOCK_TYPE, FLOAT64_TYPE, FLUID_PRESSURE_TYPE,  # noqa: E402
+                     JOINT_STATE_TYPE, STATUS_TYPE, TEMPERATURE_TYPE)
 
 FAST_TYPES: tuple[str, ...] = (FLOAT64_TYPE, BOOL_TYPE, JOINT_STATE_TYPE, FLUID_PRESSURE_TYPE,
                                TEMPERATURE_TYPE, CLOCK_TYPE, STATUS_TYPE)

@@ -85,9 +85,8 @@ def joint(td: TopicData, name: str, field: str) -> np.ndarray:
 
 # --------------------------------------------------------------------------- opening
 
-def _open(path: Path) -> Any:
-    from rosbags.highlevel import AnyReader
-
+def check_bag_path(path: Path) -> None:
+    """BagReadError naming ``path`` unless it looks like a rosbag2 bag (directory, .mcap, .db3)."""
     if not path.exists():
         raise BagReadError(f"{path}: no such bag (neither a bag directory nor a file)")
     if path.is_dir() and not (path / "metadata.yaml").exists():
@@ -95,6 +94,12 @@ def _open(path: Path) -> Any:
                            "(an unfinished recording? `ros2 bag reindex` can recreate it)")
     if path.is_file() and path.suffix not in (".mcap", ".db3"):
         raise BagReadError(f"{path}: not a rosbag2 bag (expected a directory, .mcap or .db3)")
+
+
+def _open(path: Path) -> Any:
+    from rosbags.highlevel import AnyReader
+
+    check_bag_path(path)
     try:
         reader = AnyReader([path], default_typestore=default_typestore())
         reader.open()

@@ -90,24 +90,13 @@ class BenchRecording:
             si[1].extend((readings.speed["input"], readings.torque["input"]))
             so[0].append(stamp_ns)
             so[1].extend((readings.speed["output"], readings.torque["output"]))
-        if pressure:
-            rp = readings.pressure
-            for (stamps, vals), k in zip(sp, self.packs):
-                stamps.append(stamp_ns)
-                vals.append(rp[k])
-                vals.append(0.0)
-        if truth_temp:
-            temp = truth.temperature
-            for (stamps, vals), k in zip(tt, self.packs):
-                stamps.append(stamp_ns)
-                vals.append(temp[k])
-                vals.append(0.0)
-        if ir:
-            rt = readings.temperature
-            for (stamps, vals), k in zip(st, self.packs):
-                stamps.append(stamp_ns)
-                vals.append(rt[k])
-                vals.append(0.0)
+        for due, bufs_k, source in ((pressure, sp, readings.pressure), (truth_temp, tt, truth.temperature),
+                                    (ir, st, readings.temperature)):
+            if due:
+                for (stamps, vals), k in zip(bufs_k, self.packs):
+                    stamps.append(stamp_ns)
+                    vals.append(source[k])
+                    vals.append(0.0)
         if len(js[0]) >= self.window:
             self.flush_periodic()
 

@@ -45,7 +45,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Sequence, Union
 
-from clutch_twin.config import read_yaml_file
+from clutch_twin.config import LocatedError, read_yaml_file
 
 __all__ = [
     "ProgramError", "Program", "Limits", "Step", "StepCommands", "Ramp", "Wait",
@@ -55,22 +55,12 @@ __all__ = [
 _PACK_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
 
 
-class ProgramError(Exception):
+class ProgramError(LocatedError):
     """A shift program is invalid (or does not fit the bench it is run on).
 
     ``file`` names the program file, ``key`` the key path
-    (``steps[2].wait.until.slip_below.pack``) and ``reason`` the problem;
-    ``str()`` is ``"{file}: {key}: {reason}"``.
+    (``steps[2].wait.until.slip_below.pack``) and ``reason`` the problem.
     """
-
-    def __init__(self, file: str | Path, key: str, reason: str) -> None:
-        super().__init__(str(file), key, reason)
-        self.file = str(file)
-        self.key = key
-        self.reason = reason
-
-    def __str__(self) -> str:
-        return f"{self.file}: {self.key}: {self.reason}"
 
 
 @dataclass(frozen=True)
