@@ -360,6 +360,17 @@ class Driveline:
             return
         self._inputs[slot] = value
 
+    def inputs_for_step(self) -> list[Any]:
+        """The input vector to fill in place (constants only) before :meth:`commit_inputs`."""
+        return self._inputs
+
+    def commit_inputs(self) -> None:
+        """Validate inputs written in place by :meth:`inputs_for_step`'s caller (finite floats)."""
+        for i, u in enumerate(self._inputs):
+            if not callable(u) and not -math.inf < u < math.inf:
+                name = next(n for n, j in self._input_index.items() if j == i)
+                raise DrivelineError(f"{name}.input: must be finite, got {u!r}")
+
     def set_input(self, name: str, value: "float | Callable[[float], float]") -> None:
         """Set a source torque [N·m] or a friction element's normalised force."""
         try:

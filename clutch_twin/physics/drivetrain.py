@@ -113,6 +113,9 @@ class Drivetrain:
         self._slot_motor = dl.input_slot("motor")
         self._slot_brake = dl.input_slot("brake")
         self._slots = [(k, dl.input_slot(k)) for k in self.names]
+        self._packs_loop = [(k, self._k[k], self.thermal[k],
+                             self.laws[k] if isinstance(self.laws[k], TemperatureFriction) else None)
+                            for k in self.names]
         self.motor_torque = 0.0
         self.brake_torque = 0.0
         self.normal_force = {k: 0.0 for k in self.names}
@@ -130,25 +133,28 @@ class Drivetrain:
         dl = self.driveline
         self.motor_torque = motor_torque
         self.brake_torque = tb = brake_torque if brake_torque > 0.0 else 0.0
-        dl.set_input_value(self._slot_motor, motor_torque)
-        dl.set_input_value(self._slot_brake, tb)
+        u = dl.inputs_for_step()
+        u[self._slot_motor] = motor_torque
+        u[self._slot_brake] = tb
         nf = self.normal_force
         for k, slot in self._slots:
             fn = normal_force.get(k, 0.0)
             fn = fn if fn > 0.0 else 0.0
             nf[k] = fn
-            dl.set_input_value(slot, fn)
+            u[slot] = fn
+        dl.commit_inputs()
         dl.step(self.substeps)
         period = self.device_period
-        for k in self.names:
-            w = dl.work[self._k[k]]
-            p = (w - self._work_prev[k]) / period
-            self._work_prev[k] = w
-            self.friction_power[k] = p
-            th = self.thermal[k]
+        work = dl.work
+        prev = self._work_prev
+        power = self.friction_power
+        for k, idx, th, law in self._packs_loop:
+            w = work[idx]
+            p = (w - prev[k]) / period
+            prev[k] = w
+            power[k] = p
             th.step(period, p)
-            law = self.laws[k]
-            if isinstance(law, TemperatureFriction):
+            if law is not None:
                 law.temperature = th.steel_temperature
 
     def estop_state(self) -> None:
