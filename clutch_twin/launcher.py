@@ -1,0 +1,611 @@
+"""``clutch-twin launch``: every bench device as its own ROS process (DESIGN §4).
+
+What ``ros2 launch clutch_twin bench.launch.py`` does, for machines without
+``ros2 launch``, driven by the node table (:mod:`clutch_twin.nodes.table`):
+
+1. check the params file (and the program) before anything starts;
+2. start the devices, each as ``python -m clutch_twin.nodes.<exe> --ros-args
+   -r __ns:=/bench --params-file CONFIG [-p ...]`` in a process group of its
+   own (a Ctrl-C reaches the launcher only, which stops the children in
+   order), and wait until every node is in the ROS graph;
+3. with ``--record``, start the recorder and wait until it is subscribed;
+4. start the controller (``-p program:=P``), which runs the program;
+5. run until the program ends (``controller/status`` state ``done`` or
+   ``aborted``), ``--duration`` elapses, a node exits, or SIGINT/SIGTERM;
+6. stop the controller, then the devices, the recorder last: SIGINT, then
+   SIGTERM after ``stop_timeout``, then SIGKILL, so the bag is always closed
+   completely when the recorder can close it at all.
+
+With ``--composed`` all nodes run in ONE process on one executor
+(``python -m clutch_twin.launcher composed ...``, built with
+:func:`clutch_twin.nodes.table.build_nodes`): fewer processes and DDS
+participants, same topics.
+
+Every child gets ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless the user
+set it (DESIGN §5).  Exit codes of :func:`launch`: 0 the run ended normally
+(program done, duration, signal, a replayer at its end), 1 the program
+aborted or a node failed, 2 bad input (raised as :class:`LaunchError`,
+:class:`~clutch_twin.config.ConfigError` or ``ProgramError``).
+"""
+from __future__ import annotations
+
+import argparse
+import ctypes
+import importlib.util
+import json
+import os
+import signal
+import site
+import subprocess
+import sys
+import threading
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping, Sequence
+
+from clutch_twin.nodes.table import (
+    NAMESPACE, NodeSpec, TableError, by_name, device_specs, node_args)
+
+__all__ = ["LaunchError", "Child", "add_launch_parser", "launch", "launch_plan",
+           "composed_main"]
+
+STATUS_TOPIC = "controller/status"
+FINAL_STATES = ("done", "aborted")
+LAUNCHER_NODE = "_clutch_twin_launcher"
+_PR_SET_PDEATHSIG = 1
+
+
+class LaunchError(Exception):
+    """The launch cannot start: bad options, a node module missing, a bag in the way."""
+
+
+def _say(text: str) -> None:
+    sys.stderr.write(f"clutch-twin launch: {text}\n")
+    sys.stderr.flush()
+
+
+# ----------------------------------------------------------------------- plan
+
+
+@dataclass
+class Plan:
+    """What :func:`launch` starts, in stages (each waited for before the next)."""
+
+    config: Path
+    packs: list[str]
+    stages: list[list[NodeSpec]]
+    params: dict[str, dict[str, Any]]
+    record: Path | None
+
+    @property
+    def specs(self) -> list[NodeSpec]:
+        return [s for stage in self.stages for s in stage]
+
+
+def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] | None = None,
+                record: str | os.PathLike[str] | None = None, controller: bool = True,
+                storage: str = "mcap", *, executables: Sequence[str] | None = None,
+                overrides: Mapping[str, Mapping[str, Any]] | None = None,
+                force: bool = False) -> Plan:
+    """Check the inputs and work out the nodes, their stages and parameters.
+
+    ``executables`` (default: every device, plus the controller unless
+    ``controller`` is False) picks nodes of the table; the recorder is added
+    when ``record`` is given.  Stages: devices and clock; recorder; controller
+    and replayer.  ``overrides[exe]`` are extra parameters of node ``exe``.
+    """
+    from clutch_twin.config import ConfigError, load_params_file, pack_names
+
+    config_path = Path(config).resolve()
+    pf = load_params_file(config_path)
+    packs = pack_names(pf)
+    if executables is None:
+        names = [s.executable for s in device_specs()] + (["controller"] if controller else [])
+    else:
+        names = list(dict.fromkeys(executables))
+        if not controller:
+            names = [n for n in names if n != "controller"]
+    try:
+        specs = [by_name(n) for n in names]
+    except TableError as exc:
+        raise LaunchError(str(exc)) from None
+    if record is not None and "recorder" not in names:
+        specs.append(by_name("recorder"))
+    if any(s.executable == "recorder" for s in specs) and record is None:
+        raise LaunchError("the recorder needs --record DIR")
+    params: dict[str, dict[str, Any]] = {s.executable: {} for s in specs}
+    if program is not None:
+        if "controller" not in params:
+            raise LaunchError("--program needs the controller (drop --no-controller)")
+        from clutch_twin.programs.schema import load_program
+
+        program_path = Path(program).resolve()
+        load_program(program_path, packs)
+        params["controller"]["program"] = str(program_path)
+    record_path = None
+    if record is not None:
+        if storage not in ("mcap", "sqlite3"):
+            raise LaunchError(f"storage {storage!r} is not one of mcap, sqlite3")
+        record_path = Path(record).resolve()
+        if (record_path.exists() or record_path.is_symlink()) and not force:
+            raise LaunchError(f"{record_path}: exists already, not overwriting it "
+                              "(use --force to replace it)")
+        params["recorder"].update(output=str(record_path), storage=storage, force=force)
+    for exe, values in (overrides or {}).items():
+        if exe not in params:
+            raise LaunchError(f"parameters given for {exe!r}, which is not launched "
+                              f"(launched: {', '.join(params)})")
+        params[exe].update(values)
+    if not specs:
+        raise ConfigError(str(config_path), "<launch>", "nothing to launch")
+    if any(s.device for s in specs):
+        from clutch_twin.bench.config_model import bench_config
+
+        bench_config(pf)
+    missing = [s for s in specs if importlib.util.find_spec(s.module) is None]
+    if missing:
+        raise LaunchError("node executable(s) not available (module missing): "
+                          + ", ".join(f"{s.executable} ({s.module})" for s in missing))
+    order = [("device", "clock"), ("recorder",), ("controller", "replayer")]
+    stages = [[s for s in specs if s.role in roles] for roles in order]
+    return Plan(config_path, packs, [st for st in stages if st], params, record_path)
+
+
+# -------------------------------------------------------------------- children
+
+
+def _find_prctl() -> Any:
+    try:
+        return ctypes.CDLL(None, use_errno=True).prctl
+    except (OSError, AttributeError):  # not Linux
+        return None
+
+
+#: Resolved before any fork: the child only calls it (see _set_pdeathsig).
+_PRCTL = _find_prctl()
+
+
+def _set_pdeathsig() -> None:  # pragma: no cover - runs in the child
+    """Let the kernel SIGTERM the child if the launcher dies (Linux; no orphans)."""
+    if _PRCTL is not None:
+        _PRCTL(_PR_SET_PDEATHSIG, int(signal.SIGTERM), 0, 0, 0)
+
+
+@dataclass
+class Child:
+    """One started process and the nodes it runs."""
+
+    name: str
+    nodes: list[NodeSpec]
+    proc: subprocess.Popen[bytes]
+    log: Any = None
+    stopped_by_us: bool = False
+
+    @property
+    def returncode(self) -> int | None:
+        return self.proc.poll()
+
+
+def child_env(extra_env: Mapping[str, str] | None = None) -> dict[str, str]:
+    """The children's environment: ours, ``extra_env``, localhost discovery, the package."""
+    from clutch_twin.nodes.common import localhost_env
+
+    env = dict(os.environ)
+    env.update(extra_env or {})
+    env = localhost_env(env)
+    env.setdefault("PYTHONUNBUFFERED", "1")
+    root = str(Path(__file__).resolve().parent.parent)
+    sites = {str(Path(p).resolve()) for p in site.getsitepackages()}
+    if root not in sites:
+        parts = [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
+        if root not in parts:
+            env["PYTHONPATH"] = os.pathsep.join([root, *parts])
+    return env
+
+
+def _spawn(name: str, cmd: list[str], nodes: list[NodeSpec], env: Mapping[str, str],
+           log_dir: Path | None) -> Child:
+    log = None
+    out: Any = None
+    if log_dir is not None:
+        log_dir.mkdir(parents=True, exist_ok=True)
+        log = open(log_dir / f"{name}.log", "wb")  # noqa: SIM115 - closed in _reap
+        out = log
+    proc = subprocess.Popen(cmd, env=dict(env), stdin=subprocess.DEVNULL, stdout=out,
+                            stderr=subprocess.STDOUT if out is not None else None,
+                            process_group=0, preexec_fn=_set_pdeathsig)
+    return Child(name, nodes, proc, log)
+
+
+def stop_children(children: Sequence[Child], timeout: float = 10.0,
+                  term_timeout: float = 3.0) -> None:
+    """SIGINT every running child, SIGTERM after ``timeout`` [s], SIGKILL after ``term_timeout``."""
+    live = [c for c in children if c.proc.poll() is None]
+    for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, term_timeout),
+                      (signal.SIGKILL, 5.0)):
+        if not live:
+            break
+        if sig != signal.SIGINT:
+            _say(f"{', '.join(c.name for c in live)} still running: sending {sig.name}")
+        for c in live:
+            c.stopped_by_us = True
+            try:
+                c.proc.send_signal(sig)
+            except ProcessLookupError:
+                pass
+        deadline = time.monotonic() + wait
+        while live and time.monotonic() < deadline:
+            live = [c for c in live if c.proc.poll() is None]
+            if live:
+                time.sleep(0.02)
+    for c in children:
+        if c.proc.poll() is None:
+            c.proc.wait()
+        if c.log is not None:
+            c.log.close()
+            c.log = None
+
+
+# ----------------------------------------------------------------------- graph
+
+
+class _Watcher:
+    """The launcher's own hidden node: graph queries and controller/status."""
+
+    def __init__(self, domain_id: int | None) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.signals import SignalHandlerOptions
+
+        self.context = Context()
+        rclpy.init(context=self.context, domain_id=domain_id,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node(LAUNCHER_NODE, context=self.context,
+                                      namespace=f"/{NAMESPACE}")
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.state: str | None = None
+        self._status_sub: Any = None
+
+    def watch_status(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus
+
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        # reliable + volatile: compatible with a volatile or a transient-local publisher
+        qos = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, depth=10)
+        self._status_sub = self.node.create_subscription(DiagnosticStatus, STATUS_TOPIC,
+                                                         self._on_status, qos, raw=True)
+
+    def status_matched(self) -> bool:
+        """True once the status subscription is matched with every publisher in the graph.
+
+        DDS matching can lag the graph by seconds on a loaded machine; the
+        controller repeats its status at 10 Hz, so a late match only delays
+        the end, but waiting here keeps the first states too.
+        """
+        if self._status_sub is None:
+            return True
+        in_graph = self.node.count_publishers(self._status_sub.topic_name)
+        return self._status_sub.get_publisher_count() >= in_graph
+
+    def _on_status(self, raw: bytes) -> None:
+        from clutch_twin.bag.messages import CdrError, decode_status
+
+        try:
+            status = decode_status(raw)
+        except CdrError as exc:
+            _say(f"{STATUS_TOPIC}: undecodable message ignored ({exc})")
+            return
+        state = status["values"].get("state") or status["message"]
+        if state != self.state:
+            reason = status["values"].get("reason", "")
+            _say(f"program {status['name'] or '-'}: {state}"
+                 + (f" ({reason})" if reason else ""))
+        self.state = state
+
+    def spin(self, timeout: float) -> None:
+        self.executor.spin_once(timeout_sec=timeout)
+
+    def nodes_up(self) -> set[tuple[str, str]]:
+        return set(self.node.get_node_names_and_namespaces())
+
+    def subscriptions_of(self, name: str, namespace: str) -> list[str]:
+        try:
+            return [t for t, _ in self.node.get_subscriber_names_and_types_by_node(name,
+                                                                                 namespace)]
+        except Exception:  # noqa: BLE001 - the node is not in the graph (yet)
+            return []
+
+    def close(self) -> None:
+        try:
+            self.executor.shutdown(timeout_sec=0)
+            self.node.destroy_node()
+        finally:
+            self.context.try_shutdown()
+
+
+# ---------------------------------------------------------------------- launch
+
+
+class _Signals:
+    """SIGINT/SIGTERM set a flag while the launcher runs (main thread only)."""
+
+    def __init__(self) -> None:
+        self.received: int | None = None
+        self._old: dict[int, Any] = {}
+
+    def __enter__(self) -> _Signals:
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._old[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def _handler(self, signum: int, frame: Any) -> None:
+        if self.received is None:
+            _say(f"{signal.Signals(signum).name}: stopping")
+        self.received = signum
+
+    def __exit__(self, *exc: Any) -> None:
+        for sig, old in self._old.items():
+            signal.signal(sig, old)
+
+
+def _commands(plan: Plan, composed: bool) -> list[tuple[str, list[NodeSpec], list[str]]]:
+    """``(process name, nodes, argv)`` per process and stage, in start order."""
+    py = sys.executable
+    if composed:
+        specs = plan.specs
+        argv = [py, "-m", "clutch_twin.launcher", "composed", "--config", str(plan.config),
+                "--nodes", ",".join(s.executable for s in specs),
+                "--params", json.dumps({s.executable: plan.params[s.executable] for s in specs})]
+        return [("composed", specs, argv)]
+    return [(s.executable, [s], [py, "-m", s.module,
+                                  *node_args(plan.config, plan.params[s.executable])])
+            for s in plan.specs]
+
+
+def launch(config: str | os.PathLike[str], program: str | os.PathLike[str] | None = None,
+           record: str | os.PathLike[str] | None = None, duration: float | None = None,
+           composed: bool = False, controller: bool = True, storage: str = "mcap",
+           extra_env: Mapping[str, str] | None = None, *,
+           executables: Sequence[str] | None = None,
+           overrides: Mapping[str, Mapping[str, Any]] | None = None, force: bool = False,
+           startup_timeout: float = 60.0, stop_timeout: float = 10.0,
+           log_dir: str | os.PathLike[str] | None = None) -> int:
+    """Run the bench as ROS processes until it ends; returns the exit code (module doc).
+
+    ``executables``, ``overrides`` and ``force``: see :func:`launch_plan`.
+    ``startup_timeout`` [s] bounds the wait for each stage's nodes,
+    ``stop_timeout`` [s] the wait after SIGINT before SIGTERM; ``log_dir``
+    sends each child's output to ``<log_dir>/<name>.log`` (default: ours).
+    """
+    from clutch_twin.nodes.common import DISCOVERY_RANGE_VAR, env_domain_id
+
+    if duration is not None and not duration > 0:
+        raise LaunchError(f"--duration must be > 0 s, got {duration}")
+    plan = launch_plan(config, program, record, controller, storage, executables=executables,
+                       overrides=overrides, force=force)
+    env = child_env(extra_env)
+    if not os.environ.get(DISCOVERY_RANGE_VAR):
+        os.environ[DISCOVERY_RANGE_VAR] = env[DISCOVERY_RANGE_VAR]
+    logs = Path(log_dir) if log_dir is not None else None
+    children: list[Child] = []
+    code = 0
+    watcher: _Watcher | None = None
+    with _Signals() as signals:
+        try:
+            watcher = _Watcher(env_domain_id(env))
+            # whoever publishes controller/status (the controller, or a replayed run)
+            watcher.watch_status()
+            commands = _commands(plan, composed)
+            if composed:
+                name, nodes, argv = commands[0]
+                children.append(_spawn(name, argv, nodes, env, logs))
+                code = _wait_up(watcher, children, nodes, startup_timeout, signals)
+            else:
+                for stage in plan.stages:
+                    if code:
+                        break
+                    names = {s.executable for s in stage}
+                    started = []
+                    for name, nodes, argv in commands:
+                        if name in names:
+                            started.append(_spawn(name, argv, nodes, env, logs))
+                    children.extend(started)
+                    code = _wait_up(watcher, children, stage, startup_timeout, signals)
+            if code == 0 and signals.received is None:
+                _say(f"up: {', '.join(s.executable for s in plan.specs)}"
+                     + (" (one process)" if composed else ""))
+                code = _run(watcher, children, duration, signals)
+        finally:
+            _stop_in_order(children, stop_timeout)
+            if watcher is not None:
+                watcher.close()
+    for c in children:
+        rc = c.proc.returncode
+        if c.stopped_by_us and rc not in (0, None, -signal.SIGINT):
+            _say(f"{c.name} exited with code {rc} when stopped")
+            code = code or 1
+    if plan.record is not None:
+        code = _check_bag(plan, code)
+    return code
+
+
+def _wait_up(watcher: _Watcher, children: Sequence[Child], stage: Sequence[NodeSpec],
+             timeout: float, signals: _Signals) -> int:
+    """Wait until every node of ``stage`` is in the graph (and the recorder subscribed)."""
+    want = {(s.node_name, f"/{NAMESPACE}") for s in stage}
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if signals.received is not None:
+            return 0
+        for c in children:
+            rc = c.proc.poll()
+            if rc is None:
+                continue
+            if rc == 0 and {s.role for s in c.nodes} & {"controller", "replayer"}:
+                return 0  # done before the graph showed it; _run reports it
+            _say(f"{c.name} exited with code {rc} while starting")
+            return 1
+        missing = want - watcher.nodes_up()
+        if not missing:
+            recorder = [s for s in stage if s.executable == "recorder"]
+            if ((not recorder or watcher.subscriptions_of("recorder", f"/{NAMESPACE}"))
+                    and watcher.status_matched()):
+                return 0
+        watcher.spin(0.05)
+    missing = sorted(n for n, _ in want - watcher.nodes_up())
+    _say(f"timeout after {timeout:g} s waiting for {', '.join(missing) or 'the recorder'}")
+    return 1
+
+
+def _run(watcher: _Watcher, children: Sequence[Child], duration: float | None,
+         signals: _Signals) -> int:
+    """Until the program ends, ``duration`` passes, a node exits, or a signal."""
+    end = time.monotonic() + duration if duration is not None else None
+    while True:
+        if signals.received is not None:
+            return 0
+        if watcher.state in FINAL_STATES:
+            return 0 if watcher.state == "done" else 1
+        for c in children:
+            rc = c.proc.poll()
+            if rc is None:
+                continue
+            roles = {s.role for s in c.nodes}
+            if rc == 0 and roles & {"controller", "replayer"}:
+                _say(f"{c.name} finished")
+                return 0
+            _say(f"{c.name} exited with code {rc}")
+            return 1
+        if end is not None and time.monotonic() >= end:
+            _say(f"duration of {duration:g} s reached")
+            return 0
+        watcher.spin(0.05)
+
+
+def _stop_in_order(children: Sequence[Child], timeout: float) -> None:
+    """Stop sources first (controller, replayer), then devices, the recorder last."""
+    rank = {"controller": 0, "replayer": 0, "device": 1, "clock": 1, "recorder": 2}
+
+    def level(c: Child) -> int:
+        return max(rank[s.role] for s in c.nodes)
+
+    for lvl in (0, 1, 2):
+        group = [c for c in children if level(c) == lvl]
+        if group:
+            stop_children(group, timeout)
+
+
+def _check_bag(plan: Plan, code: int) -> int:
+    assert plan.record is not None
+    if not (plan.record / "metadata.yaml").is_file():
+        _say(f"{plan.record}: no complete bag was written (the recorder did not close it)")
+        return code or 1
+    from clutch_twin.config import load_params_file
+
+    (plan.record / "clutch_twin_config.yaml").write_text(
+        load_params_file(plan.config).to_yaml(), encoding="utf-8")
+    _say(f"bag: {plan.record}")
+    return code
+
+
+# -------------------------------------------------------------------- composed
+
+
+def composed_main(argv: Sequence[str] | None = None) -> int:
+    """The one process of ``--composed``: every node on one executor.
+
+    ``composed --config C --nodes a,b,c --params JSON`` (``{exe: {name: value}}``).
+    Nodes are created in the given order and destroyed in reverse (the
+    recorder, created before the controller, closes its bag after it stopped).
+    Ends on SIGINT/SIGTERM or when a node's ``done()`` is True.
+    """
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    from clutch_twin.nodes.common import (
+        NodeParamError, ShutdownSignals, ensure_localhost_discovery)
+    from clutch_twin.nodes.table import build_nodes
+
+    parser = argparse.ArgumentParser(prog="clutch_twin.launcher composed")
+    parser.add_argument("--config", required=True)
+    parser.add_argument("--nodes", required=True)
+    parser.add_argument("--params", default="{}")
+    args = parser.parse_args(argv)
+    ensure_localhost_discovery()
+    nodes: list[Any] = []
+    code = 0
+    with ShutdownSignals() as signals:
+        rclpy.init(args=["composed"], signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            nodes = build_nodes(args.config, rclpy.get_default_context(),
+                                executables=[n for n in args.nodes.split(",") if n],
+                                overrides=json.loads(args.params))
+            executor = SingleThreadedExecutor()
+            for node in nodes:
+                executor.add_node(node)
+            finished = [n for n in nodes if callable(getattr(n, "done", None))]
+            while (rclpy.ok() and not signals.event.is_set()
+                   and not any(n.done() for n in finished)):
+                executor.spin_once(timeout_sec=0.1)
+            code = max([int(getattr(n, "exit_code", 0) or 0) for n in nodes] or [0])
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
+        except NodeParamError as exc:
+            sys.stderr.write(f"composed: {exc}\n")
+            code = 2
+        finally:
+            for node in reversed(nodes):
+                node.destroy_node()
+            rclpy.try_shutdown()
+    return code
+
+
+# ------------------------------------------------------------------------ CLI
+
+
+def _launch_command(args: argparse.Namespace) -> int:
+    try:
+        return launch(args.config, program=args.program, record=args.record,
+                      duration=args.duration, composed=args.composed,
+                      controller=not args.no_controller, storage=args.storage,
+                      force=args.force, startup_timeout=args.startup_timeout)
+    except LaunchError as exc:
+        print(f"clutch-twin launch: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def add_launch_parser(subparsers: Any) -> argparse.ArgumentParser:
+    """Add ``clutch-twin launch`` to ``subparsers``; its ``func`` returns the exit code."""
+    p = subparsers.add_parser(
+        "launch", help="run every bench device as its own ROS process (real time, over DDS)",
+        description="Start every bench device as its own ROS 2 process (what `ros2 launch "
+                    "clutch_twin bench.launch.py` does), optionally record, run until the "
+                    "program ends.  Exit codes: 0 normal end, 1 program aborted or a node "
+                    "failed, 2 bad input.")
+    p.add_argument("--config", required=True, help="bench params file (ROS params-file format)")
+    p.add_argument("--program", help="shift program YAML for the controller")
+    p.add_argument("--record", metavar="DIR", help="record every bench topic into this bag")
+    p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
+                   help="bag storage with --record")
+    p.add_argument("--force", action="store_true", help="replace an existing --record bag")
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    p.add_argument("--composed", action="store_true",
+                   help="all nodes in one process on one executor")
+    p.add_argument("--no-controller", action="store_true", help="do not start the controller")
+    p.add_argument("--startup-timeout", type=float, default=60.0, metavar="S",
+                   help="give up if the nodes are not up after S seconds (default 60)")
+    p.set_defaults(func=_launch_command)
+    return p
+
+
+if __name__ == "__main__":
+    if len(sys.argv) > 1 and sys.argv[1] == "composed":
+        raise SystemExit(composed_main(sys.argv[2:]))
+    raise SystemExit(f"usage: python -m clutch_twin.launcher composed ... "
+                     f"(or clutch-twin launch --help)")
