@@ -87,13 +87,15 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
                 record: str | os.PathLike[str] | None = None, controller: bool = True,
                 storage: str = "mcap", *, executables: Sequence[str] | None = None,
                 overrides: Mapping[str, Mapping[str, Any]] | None = None,
-                force: bool = False) -> Plan:
+                force: bool = False, sim_time: float | None = None) -> Plan:
     """Check the inputs and work out the nodes, their stages and parameters.
 
     ``executables`` (default: every device, plus the controller unless
     ``controller`` is False) picks nodes of the table; the recorder is added
     when ``record`` is given.  Stages: devices and clock; recorder; controller
     and replayer.  ``overrides[exe]`` are extra parameters of node ``exe``.
+    ``sim_time`` (a real-time factor) adds ``bench_clock`` publishing /clock at
+    that factor and runs every other node with ``use_sim_time``.
     """
     from clutch_twin.config import ConfigError, load_params_file, pack_names
 
@@ -112,6 +114,11 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
         raise LaunchError(str(exc)) from None
     if record is not None and "recorder" not in names:
         specs.append(by_name("recorder"))
+    if sim_time is not None:
+        if not sim_time > 0:
+            raise LaunchError(f"--sim-time real-time factor must be > 0, got {sim_time}")
+        if not any(s.executable == "bench_clock" for s in specs):
+            specs.insert(0, by_name("bench_clock"))
     if any(s.executable == "recorder" for s in specs) and record is None:
         raise LaunchError("the recorder needs --record DIR")
     params: dict[str, dict[str, Any]] = {s.executable: {} for s in specs}
@@ -132,6 +139,11 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
             raise LaunchError(f"{record_path}: exists already, not overwriting it "
                               "(use --force to replace it)")
         params["recorder"].update(output=str(record_path), storage=storage, force=force)
+    if sim_time is not None:
+        params["bench_clock"]["real_time_factor"] = float(sim_time)
+        for exe in params:
+            if exe != "bench_clock":
+                params[exe]["use_sim_time"] = True
     for exe, values in (overrides or {}).items():
         if exe not in params:
             raise LaunchError(f"parameters given for {exe!r}, which is not launched "
@@ -374,7 +386,7 @@ def launch(config: str | os.PathLike[str], program: str | os.PathLike[str] | Non
            executables: Sequence[str] | None = None,
            overrides: Mapping[str, Mapping[str, Any]] | None = None, force: bool = False,
            startup_timeout: float = 60.0, stop_timeout: float = 10.0,
-           log_dir: str | os.PathLike[str] | None = None) -> int:
+           log_dir: str | os.PathLike[str] | None = None, sim_time: float | None = None) -> int:
     """Run the bench as ROS processes until it ends; returns the exit code (module doc).
 
     ``executables``, ``overrides`` and ``force``: see :func:`launch_plan`.
@@ -387,7 +399,7 @@ def launch(config: str | os.PathLike[str], program: str | os.PathLike[str] | Non
     if duration is not None and not duration > 0:
         raise LaunchError(f"--duration must be > 0 s, got {duration}")
     plan = launch_plan(config, program, record, controller, storage, executables=executables,
-                       overrides=overrides, force=force)
+                       overrides=overrides, force=force, sim_time=sim_time)
     env = child_env(extra_env)
     if not os.environ.get(DISCOVERY_RANGE_VAR):
         os.environ[DISCOVERY_RANGE_VAR] = env[DISCOVERY_RANGE_VAR]
@@ -574,7 +586,8 @@ def _launch_command(args: argparse.Namespace) -> int:
         return launch(args.config, program=args.program, record=args.record,
                       duration=args.duration, composed=args.composed,
                       controller=not args.no_controller, storage=args.storage,
-                      force=args.force, startup_timeout=args.startup_timeout)
+                      force=args.force, startup_timeout=args.startup_timeout,
+                      sim_time=args.sim_time)
     except LaunchError as exc:
         print(f"clutch-twin launch: error: {exc}", file=sys.stderr)
         return 2
@@ -600,6 +613,9 @@ def add_launch_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--no-controller", action="store_true", help="do not start the controller")
     p.add_argument("--startup-timeout", type=float, default=60.0, metavar="S",
                    help="give up if the nodes are not up after S seconds (default 60)")
+    p.add_argument("--sim-time", type=float, metavar="FACTOR",
+                   help="run on simulated time: bench_clock publishes /clock at this real-time "
+                        "factor and every node uses it (use_sim_time)")
     p.set_defaults(func=_launch_command)
     return p
 

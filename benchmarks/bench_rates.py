@@ -1,0 +1,151 @@
+"""Which topic rates the DDS wiring holds: `clutch-twin launch` in real time, recorded.
+
+For each mode (``--composed``: every device in one process on one executor; and
+one process per device) it runs ``config/programs/hm1_to_hm2.yaml`` on
+``config/hmcvt.yaml`` for ``--duration`` seconds of wall time (default 30) with
+the recorder, then reads the bag and prints per topic: messages, achieved rate,
+nominal rate, p50/p99 of the period error (from header stamps), samples missing
+(stamp gaps longer than 1.5 nominal periods), and the CPU time per process (from
+/proc, sampled while the bench runs).  Goals (issue 4): composed mode holds
+1 kHz on the sensor and truth topics with no missing samples; one process per
+device holds >= 250 Hz on them.
+
+Run: .venv/bin/python benchmarks/bench_rates.py [--duration 30] [--mode composed|processes|both]
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import random
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from clutch_twin.bag.reader import read_topics  # noqa: E402
+from clutch_twin.bag.topics import bench_topics, full_name  # noqa: E402
+
+CLK = os.sysconf("SC_CLK_TCK")
+
+
+def _cpu_of(pid: int) -> float | None:
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / CLK
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def _node_processes(root_pid: int) -> dict[int, str]:
+    """pid -> label of the launcher process and every descendant."""
+    out = {}
+    children: dict[int, list[int]] = {}
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+            ppid = int(stat.rsplit(")", 1)[1].split()[1])
+        except (OSError, ValueError, IndexError):
+            continue
+        children.setdefault(ppid, []).append(int(entry.name))
+    stack = [root_pid]
+    while stack:
+        pid = stack.pop()
+        try:
+            cmd = (Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode().strip())
+        except OSError:
+            continue
+        label = "launcher"
+        for part in cmd.split():
+            if part.startswith("clutch_twin.nodes."):
+                label = part.split(".")[-1]
+        out[pid] = label
+        stack.extend(children.get(pid, []))
+    return out
+
+
+def analyse(bag: Path, packs: list[str]) -> list[tuple]:
+    """(topic, count, rate, nominal, p50 err, p99 err, missing) per periodic topic."""
+    specs = [s for s in bench_topics(packs) if s.rate_hz and s.direction in ("sensor", "truth")]
+    data = read_topics(bag, [full_name(s.name) for s in specs])
+    rows = []
+    for s in specs:
+        td = data.get(full_name(s.name))
+        if td is None or len(td.t) < 3:
+            rows.append((s.name, 0 if td is None else len(td.t), 0.0, s.rate_hz, np.nan, np.nan, np.nan))
+            continue
+        t = np.sort(np.asarray(td.t, dtype=float))
+        dt = np.diff(t)
+        nominal = 1.0 / s.rate_hz
+        err = np.abs(dt - nominal)
+        missing = int(np.sum(np.maximum(np.round(dt / nominal) - 1, 0)[dt > 1.5 * nominal]))
+        rate = (len(t) - 1) / (t[-1] - t[0])
+        rows.append((s.name, len(t), rate, s.rate_hz, float(np.percentile(err, 50)),
+                     float(np.percentile(err, 99)), missing))
+    return rows
+
+
+def run_mode(mode: str, duration: float, program: Path) -> None:
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = Path(tmp) / "bag"
+        env = dict(os.environ)
+        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+        env["ROS_DOMAIN_ID"] = str(random.randint(120, 200))
+        cmd = [sys.executable, "-m", "clutch_twin.cli", "launch", "--config",
+               str(ROOT / "config" / "hmcvt.yaml"), "--program", str(program), "--record", str(bag),
+               "--duration", str(duration)]
+        if mode == "composed":
+            cmd.append("--composed")
+        t0 = time.monotonic()
+        proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                text=True)
+        cpu_first: dict[int, tuple[str, float]] = {}
+        cpu_last: dict[int, tuple[str, float]] = {}
+        while proc.poll() is None:
+            for pid, label in _node_processes(proc.pid).items():
+                c = _cpu_of(pid)
+                if c is not None:
+                    cpu_first.setdefault(pid, (label, c))
+                    cpu_last[pid] = (label, c)
+            time.sleep(0.5)
+        wall = time.monotonic() - t0
+        output = proc.stdout.read() if proc.stdout else ""
+        print(f"\n== mode: {mode} ({'all devices in one process' if mode == 'composed' else 'one process per device'}), "
+              f"{wall:.1f} s wall, exit code {proc.returncode}")
+        if proc.returncode not in (0, 1) or not bag.exists():
+            print(output[-3000:])
+            return
+        print(f"{'topic':<30}{'msgs':>8}{'rate Hz':>10}{'nominal':>9}{'p50 err ms':>12}{'p99 err ms':>12}"
+              f"{'missing':>9}")
+        for name, n, rate, nominal, p50, p99, missing in analyse(bag, ["k1", "k2"]):
+            print(f"{name:<30}{n:>8}{rate:>10.1f}{nominal:>9.0f}{p50 * 1e3:>12.3f}{p99 * 1e3:>12.3f}"
+                  f"{missing:>9}")
+        print("CPU per process (share of one core over the run, from /proc):")
+        for pid, (label, c1) in sorted(cpu_last.items(), key=lambda kv: kv[1][0]):
+            c0 = cpu_first[pid][1]
+            print(f"  {label:<22} pid {pid:<8} {100.0 * (c1 - c0) / max(wall, 1e-9):6.1f} %")
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--duration", type=float, default=30.0)
+    parser.add_argument("--mode", choices=("composed", "processes", "both"), default="both")
+    parser.add_argument("--program", default=str(ROOT / "config" / "programs" / "hm1_to_hm2.yaml"))
+    args = parser.parse_args()
+    print(f"machine: {platform.node()} {platform.machine()}, {os.cpu_count()} cores, "
+          f"python {platform.python_version()}")
+    modes = ("composed", "processes") if args.mode == "both" else (args.mode,)
+    for mode in modes:
+        run_mode(mode, args.duration, Path(args.program))
+
+
+if __name__ == "__main__":
+    main()
