@@ -1,0 +1,167 @@
+"""Node ``clutch_plant``: driveline, clutch packs and plate temperatures (``Drivetrain``).
+
+Holds the latest value of each internal input -- ``internal/clamp_force``
+(clamp force per pack [N]), ``internal/motor_torque`` [N·m] and
+``internal/brake_torque`` [N·m] (wiring doc) -- and, on a timer on its ROS
+clock, advances the plant by every whole device period elapsed (physics
+substeps inside ``Drivetrain.step``; at most
+:data:`~clutch_twin.nodes.wiring.MAX_CATCH_UP` periods per tick, the excess
+is skipped and counted in ``skipped_periods``).  After each period it
+publishes ``truth/joint_states`` (sensor_msgs/JointState: ``motor``,
+``input_shaft``, ``output_shaft``, ``brake`` and one joint per pack, velocity
+= slip, effort = friction torque) and, at 100 Hz, ``truth/temperature/<k>``
+(sensor_msgs/Temperature [°C]), stamped with the plant time.  At start it
+publishes ``internal/bench_info`` once, latched (packs, ratios, device
+period).  Until the bench starts (the first command or a status running,
+wiring doc) the plant holds its initial state.  Interlocks: plate
+over-temperature and over-speed (wiring doc).
+Parameters: ``/**`` common ones,
+:class:`~clutch_twin.physics.drivetrain.PlantParams` (top level),
+:class:`~clutch_twin.physics.pack.PackParams` (``<k>.*``) and
+:class:`~clutch_twin.physics.thermal.ThermalParams` (``<k>.thermal.*``).
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from sensor_msgs.msg import JointState, Temperature
+
+from clutch_twin.bag.messages import CdrError, JointStateEncoder, encode_temperature
+from clutch_twin.nodes.common import (
+    BENCH_QOS, NodeParamError, declare_dataclass_parameters, run_node)
+from clutch_twin.nodes.wiring import (
+    BENCH_INFO, BRAKE_TORQUE, CLAMP_FORCE, INFO_QOS, LATEST_QOS, MOTOR_TORQUE, TRUTH_JOINTS,
+    BenchNode, JointField, JointStateDecoder, PeriodSchedule, bench_info_status, plant_interlock,
+    truth_temperature)
+from clutch_twin.physics.drivetrain import Drivetrain, PlantParams
+from clutch_twin.physics.pack import PackParams
+from clutch_twin.physics.params import ParamError
+from clutch_twin.physics.thermal import ThermalParams
+
+NODE_NAME = "clutch_plant"
+TRUTH_TEMPERATURE_RATE = 100.0  # Hz (DESIGN §3)
+
+
+class ClutchPlant(BenchNode):
+    """The drivetrain plant, advanced with the node clock; the source of the truth topics."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self.params: PlantParams = declare_dataclass_parameters(self, PlantParams)
+        self.pack_params = {k: declare_dataclass_parameters(self, PackParams, f"{k}.")
+                            for k in self.packs}
+        self.thermal_params = {k: declare_dataclass_parameters(self, ThermalParams,
+                                                               f"{k}.thermal.")
+                               for k in self.packs}
+        try:
+            self.params.substeps(self.period)
+        except ParamError as exc:
+            raise NodeParamError("device_period", exc.reason) from None
+        if self.params.initial_slip_pack and self.params.initial_slip_pack not in self.packs:
+            raise NodeParamError("initial_slip_pack", f"unknown pack "
+                                 f"{self.params.initial_slip_pack!r} (packs: "
+                                 f"{', '.join(self.packs)})")
+        self.plant = Drivetrain(self.params, self.pack_params, self.thermal_params, self.period)
+        self.truth = self.plant.truth()
+        self.motor_torque = 0.0
+        self.brake_torque = 0.0
+        self.clamp_force = {k: 0.0 for k in self.packs}
+        self.schedule = PeriodSchedule(self.period)
+        self._temp_every = max(1, int(round(1.0 / (TRUTH_TEMPERATURE_RATE * self.period))))
+        self._truth_enc = JointStateEncoder(self.truth.names)
+        self._truth_pub = self.create_publisher(JointState, TRUTH_JOINTS, BENCH_QOS)
+        self._temp_pubs = [(k, self.create_publisher(Temperature, truth_temperature(k),
+                                                     BENCH_QOS)) for k in self.packs]
+        self._info_pub = self.create_publisher(DiagnosticStatus, BENCH_INFO, INFO_QOS)
+        self.enable_trips()
+        self._forces = JointStateDecoder()
+        self._motor = JointField("motor", "effort")
+        self._brake = JointField("brake", "effort")
+        self.subscribe(JointState, CLAMP_FORCE, self._on_clamp_force, LATEST_QOS, raw=True)
+        self.subscribe(JointState, MOTOR_TORQUE, self._on_motor_torque, LATEST_QOS, raw=True)
+        self.subscribe(JointState, BRAKE_TORQUE, self._on_brake_torque, LATEST_QOS, raw=True)
+        self.follow_commands([])
+        self.subscribe_estop()
+        self._info_pub.publish(bench_info_status(
+            self.packs, {k: p.ratio for k, p in self.pack_params.items()}, self.period,
+            self.get_name()))
+        self._timer = self.timer(self.period, self._tick)
+        self.announce(f"{self.plant.substeps} physics substeps per period")
+
+    @property
+    def skipped_periods(self) -> int:
+        """Device periods the plant skipped because its timer was too late to catch up."""
+        return self.schedule.skipped_periods
+
+    # ------------------------------------------------------------ callbacks
+    def _on_clamp_force(self, raw: bytes) -> None:
+        try:
+            _, names, _, _, effort = self._forces.decode(raw)
+        except CdrError as exc:
+            self.rejector.reject(CLAMP_FORCE, str(exc))
+            return
+        forces = self.clamp_force
+        for name, f in zip(names, effort):
+            if name in forces and self.rejector.accept(CLAMP_FORCE, f, 0.0):
+                forces[name] = f
+
+    def _on_motor_torque(self, raw: bytes) -> None:
+        try:
+            _, tm = self._motor.read(raw)
+        except (CdrError, KeyError) as exc:
+            self.rejector.reject(MOTOR_TORQUE, str(exc))
+            return
+        if self.rejector.accept(MOTOR_TORQUE, tm):
+            self.motor_torque = tm
+
+    def _on_brake_torque(self, raw: bytes) -> None:
+        try:
+            _, tb = self._brake.read(raw)
+        except (CdrError, KeyError) as exc:
+            self.rejector.reject(BRAKE_TORQUE, str(exc))
+            return
+        if self.rejector.accept(BRAKE_TORQUE, tb, 0.0):
+            self.brake_torque = tb
+
+    def on_estop(self, active: bool) -> None:
+        if active:
+            self.motor_torque = 0.0
+            self.plant.estop_state()
+
+    def _tick(self) -> None:
+        sched = self.schedule
+        n = sched.due(self.now_ns())
+        plant, params, forces = self.plant, self.params, self.clamp_force
+        publish, encode = self._truth_pub.publish, self._truth_enc.encode
+        for _ in range(n):
+            stamp = sched.next_stamp()
+            if self.bench_started:
+                tm = self.motor_torque
+                if self.estopped and tm > 0.0:
+                    tm = 0.0
+                plant.step(tm, self.brake_torque, forces)
+                self.truth = plant.truth()
+            tr = self.truth
+            publish(encode(stamp, tr.position, tr.velocity, tr.effort))
+            if sched.index % self._temp_every == 0:
+                temp = tr.temperature
+                for k, pub in self._temp_pubs:
+                    pub.publish(encode_temperature(stamp, temp[k]))
+            if not self.estopped:
+                reason = plant_interlock(params, tr)
+                if reason is not None:
+                    self.trip(reason)
+
+
+def create_node(**node_kwargs: Any) -> ClutchPlant:
+    """The ``clutch_plant`` node (see :mod:`clutch_twin.nodes.table`)."""
+    return ClutchPlant(**node_kwargs)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(create_node, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,330 @@
+"""Node ``controller``: runs a shift program on the bench over its topic contract (DESIGN §3).
+
+The core's :class:`~clutch_twin.programs.executor.ProgramExecutor` runs at
+``rate`` on the node's ROS clock, on the MEASURED sensor topics only (the
+latest ``sensors/torque_speed/*``, ``sensors/pressure/<k>`` and
+``sensors/temperature/<k>``); the pack ratios come from the latched
+``internal/bench_info`` of the plant.  While a program runs, the command
+topics (``valve/<k>/command``, ``motor/speed_command``,
+``brake/current_command``, ``motor/torque_limit`` once set) are published on
+change and all of them at least at ``command_rate`` (the bench watchdog's
+heartbeat); after the end they hold their last values and nothing more is
+sent.
+
+``controller/status`` (diagnostic_msgs/DiagnosticStatus, transient-local;
+the same fields the in-process runner writes): ``name`` = program name,
+``message`` = state (idle, running, done, aborted), ``hardware_id`` =
+``controller``, level ERROR when aborted, else OK; values ``step`` (index,
+-1 before the start), ``step_name``, ``state``, ``reason``.  Published on
+change and at ``status_rate``.
+
+Start: with ``autostart`` and a ``program``, as soon as the bench is up
+(``internal/bench_info`` and both shaft sensors received); otherwise with
+the ``controller/start`` service (std_srvs/Trigger), which also restarts a
+finished program.  ``program`` may be set at run time (``ros2 param set``)
+while no program runs; the file is validated before it is accepted.
+``controller/abort`` (std_srvs/Trigger) aborts: the commands go to the safe
+state (valves 0, motor speed 0, brake current kept).  An ``estop`` true, or a
+``controller/status`` in state aborted from another node (an interlock or
+watchdog trip), aborts the program with that reason.  The node itself never
+exits when the program ends: whoever started it watches the status.
+Parameters: ``/**`` common ones and
+:class:`~clutch_twin.bench.config_model.ControllerParams`.
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from rcl_interfaces.msg import SetParametersResult
+from sensor_msgs.msg import FluidPressure, JointState, Temperature
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from clutch_twin.bag.messages import (
+    CdrError, decode_fluid_pressure, decode_temperature, encode_float64)
+from clutch_twin.bench.config_model import ControllerParams
+from clutch_twin.nodes.common import (
+    COMMAND_QOS, STATUS_QOS, NodeParamError, declare_dataclass_parameters, run_node)
+from clutch_twin.nodes.wiring import (
+    BENCH_INFO, BRAKE_COMMAND, INFO_QOS, LATEST_QOS, SHAFT_TOPICS, SPEED_COMMAND, STATUS,
+    STATUS_SUB_QOS, TORQUE_LIMIT, BenchInfo, BenchNode, JointStateDecoder, parse_bench_info,
+    program_status, sensor_pressure, sensor_temperature, status_fields, valve_command)
+from clutch_twin.programs.executor import (
+    ABORTED, IDLE, RUNNING, Commands, Measurements, ProgramExecutor)
+from clutch_twin.programs.schema import Program, ProgramError, load_program
+
+NODE_NAME = "controller"
+_NS = 1_000_000_000
+
+
+class Controller(BenchNode):
+    """Shift-program controller on the measured sensor topics."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self.params: ControllerParams = declare_dataclass_parameters(
+            self, ControllerParams, read_only=False)
+        self.program: Program | None = None
+        if self.params.program:
+            try:
+                self.program = load_program(self.params.program, self.packs)
+            except ProgramError as exc:
+                raise NodeParamError("program", str(exc)) from None
+        self.bench: BenchInfo | None = None
+        self.program_executor: ProgramExecutor | None = None
+        self.started = False
+        self.speed = {"input": float("nan"), "output": float("nan")}
+        self.torque = {"input": 0.0, "output": 0.0}
+        self.pressure: dict[str, float] = {}
+        self.temperature: dict[str, float] = {}
+        self._sent: dict[str, float] = {}
+        self._last_heartbeat = 0
+        self._heartbeat_ns = int(round(_NS / self.params.command_rate))
+        self._cmd_pubs = {t: self.create_publisher(Float64, t, COMMAND_QOS)
+                          for t in self._command_values(self._initial_commands())}
+        self._cmd_pubs[TORQUE_LIMIT] = self.create_publisher(Float64, TORQUE_LIMIT, COMMAND_QOS)
+        self._status_pub = self.create_publisher(DiagnosticStatus, STATUS, STATUS_QOS)
+        self.subscribe(DiagnosticStatus, BENCH_INFO, self._on_bench_info, INFO_QOS)
+        for side, topic in SHAFT_TOPICS.items():
+            self.subscribe(JointState, topic, self._shaft_handler(side, topic), LATEST_QOS,
+                           raw=True)
+        for k in self.packs:
+            self.subscribe(FluidPressure, sensor_pressure(k), self._pressure_handler(k),
+                           LATEST_QOS, raw=True)
+            self.subscribe(Temperature, sensor_temperature(k), self._temperature_handler(k),
+                           LATEST_QOS, raw=True)
+        self.subscribe_estop()
+        self.subscribe(DiagnosticStatus, STATUS, self._on_status, STATUS_SUB_QOS)
+        self.create_service(Trigger, "controller/start", self.metered(self._srv_start))
+        self.create_service(Trigger, "controller/abort", self.metered(self._srv_abort))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._program_timer = self.timer(1.0 / self.params.rate, self._tick)
+        self._program_timer.cancel()
+        self._status_timer = self.timer(1.0 / self.params.status_rate, self._status_tick)
+        self._publish_status()
+        self.announce(f"program {self.program.name!r}" if self.program else "no program")
+
+    # ------------------------------------------------------------------ state
+    @property
+    def state(self) -> str:
+        """idle, running, done or aborted."""
+        return self.program_executor.status.state if self.program_executor is not None else IDLE
+
+    @property
+    def ready(self) -> bool:
+        """The bench is up: its info and both shaft speeds have arrived."""
+        return self.bench is not None and all(v == v for v in self.speed.values())
+
+    def measurements(self, t: float) -> Measurements:
+        """What the program sees at ``t`` [s]: the latest sensor readings."""
+        s, q = self.speed, self.torque
+        return Measurements(t, s["input"], s["output"], q["input"], q["output"],
+                            dict(self.pressure), dict(self.temperature))
+
+    def start(self) -> str | None:
+        """Start (or restart) the program now; the reason it cannot, or None."""
+        if self.program is None:
+            return "no program (set the program parameter)"
+        if not self.ready:
+            return "the bench is not up (no internal/bench_info or shaft sensors yet)"
+        if self.estopped:
+            return "estop is active (publish estop false first)"
+        if self.state == RUNNING:
+            return f"program {self.program.name!r} is already running"
+        if self.program_executor is None or self.program_executor.program is not self.program:
+            try:
+                self.program_executor = ProgramExecutor(
+                    self.program, self.packs, self.bench.ratios, self._initial_commands())
+            except ProgramError as exc:
+                return str(exc)
+        now = self.now_ns()
+        self.program_executor.start(now / _NS)
+        self.started = True
+        self.get_logger().info(f"program {self.program.name!r} started")
+        self._program_timer.reset()
+        self._step(now, force_commands=True)
+        return None
+
+    def abort(self, reason: str) -> bool:
+        """Abort the program now (commands to the safe state); False if none was started."""
+        if self.program_executor is None:
+            return False
+        was = self.state
+        now = self.now_ns()
+        self.program_executor.abort(reason, now / _NS)
+        if was != ABORTED:
+            self.get_logger().error(f"program aborted: {reason}")
+        self._step(now, force_commands=was == RUNNING)
+        return True
+
+    # -------------------------------------------------------------- callbacks
+    def _initial_commands(self) -> Commands:
+        return Commands({k: 0.0 for k in self.packs}, 0.0, None, 0.0)
+
+    def _on_bench_info(self, msg: DiagnosticStatus) -> None:
+        try:
+            info = parse_bench_info(msg)
+        except ValueError as exc:
+            self.rejector.reject(BENCH_INFO, str(exc))
+            return
+        if list(info.packs) != self.packs:
+            self.rejector.reject(BENCH_INFO, f"the bench has packs {', '.join(info.packs)}, "
+                                 f"this controller {', '.join(self.packs)}")
+            return
+        if self.bench is None:
+            self.get_logger().info("bench up: ratios " + ", ".join(
+                f"{k} {r:g}" for k, r in info.ratios.items()))
+        self.bench = info
+
+    def _shaft_handler(self, side: str, topic: str) -> Any:
+        decoder = JointStateDecoder()
+
+        def on_msg(raw: bytes) -> None:
+            try:
+                _, _, _, vel, eff = decoder.decode(raw)
+            except CdrError as exc:
+                self.rejector.reject(topic, str(exc))
+                return
+            if not (vel and eff):
+                self.rejector.reject(topic, "no velocity or effort")
+                return
+            w, q = vel[0], eff[0]
+            if self.rejector.accept(topic, w) and self.rejector.accept(topic, q):
+                self.speed[side] = w
+                self.torque[side] = q
+        return on_msg
+
+    def _pressure_handler(self, k: str) -> Any:
+        topic = sensor_pressure(k)
+
+        def on_msg(raw: bytes) -> None:
+            try:
+                _, p, _ = decode_fluid_pressure(raw)
+            except CdrError as exc:
+                self.rejector.reject(topic, str(exc))
+                return
+            if self.rejector.accept(topic, p):
+                self.pressure[k] = p
+        return on_msg
+
+    def _temperature_handler(self, k: str) -> Any:
+        topic = sensor_temperature(k)
+
+        def on_msg(raw: bytes) -> None:
+            try:
+                _, temp, _ = decode_temperature(raw)
+            except CdrError as exc:
+                self.rejector.reject(topic, str(exc))
+                return
+            if self.rejector.accept(topic, temp):
+                self.temperature[k] = temp
+        return on_msg
+
+    def on_estop(self, active: bool) -> None:
+        if active and self.state == RUNNING:
+            self.abort("estop")
+
+    def _on_status(self, msg: DiagnosticStatus) -> None:
+        state, reason, who = status_fields(msg)
+        if who != self.get_name() and state == ABORTED and self.state == RUNNING:
+            self.abort(f"{who}: {reason}" if who else reason)
+
+    def _srv_start(self, request: Trigger.Request, response: Trigger.Response
+                   ) -> Trigger.Response:
+        why = self.start()
+        response.success = why is None
+        response.message = why or f"program {self.program.name!r} started"
+        return response
+
+    def _srv_abort(self, request: Trigger.Request, response: Trigger.Response
+                   ) -> Trigger.Response:
+        response.success = self.abort("abort service")
+        response.message = (f"program {self.program_executor.program.name!r}: {self.state}"
+                             if response.success else "no program was started")
+        return response
+
+    def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
+        for p in params:
+            if p.name != "program":
+                return SetParametersResult(successful=False,
+                                           reason=f"{p.name} cannot change at run time")
+            if self.state == RUNNING:
+                return SetParametersResult(successful=False,
+                                           reason="a program is running (abort it first)")
+            if not isinstance(p.value, str):
+                return SetParametersResult(successful=False, reason="program must be a path")
+            try:
+                program = load_program(p.value, self.packs) if p.value else None
+            except ProgramError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            self.program = program
+            self.program_executor = None
+            self.started = False
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------ timers
+    def _tick(self) -> None:
+        if self.program_executor is None or self.state != RUNNING:
+            self._program_timer.cancel()
+            return
+        self._step(self.now_ns())
+
+    def _status_tick(self) -> None:
+        if (not self.started and self.params.autostart and self.program is not None
+                and self.ready and not self.estopped):
+            self.start()
+            return
+        self._publish_status()
+
+    def _step(self, now: int, force_commands: bool = False) -> None:
+        ex = self.program_executor
+        assert ex is not None
+        if ex.status.state == RUNNING:
+            cmds = ex.update(self.measurements(now / _NS))
+        else:
+            cmds = ex.commands
+        heartbeat = force_commands or (ex.status.state == RUNNING
+                                       and now - self._last_heartbeat >= self._heartbeat_ns)
+        if heartbeat:
+            self._last_heartbeat = now
+        for topic, value in self._command_values(cmds).items():
+            if heartbeat or self._sent.get(topic) != value:
+                self._cmd_pubs[topic].publish(encode_float64(value))
+                self._sent[topic] = value
+        if ex.status_changed:
+            self._publish_status()
+        if ex.finished:
+            self._program_timer.cancel()
+
+    def _command_values(self, cmds: Commands) -> dict[str, float]:
+        values = {valve_command(k): v for k, v in cmds.valve.items()}
+        values[SPEED_COMMAND] = cmds.motor_speed
+        values[BRAKE_COMMAND] = cmds.brake_current
+        if cmds.motor_torque_limit is not None:
+            values[TORQUE_LIMIT] = cmds.motor_torque_limit
+        return values
+
+    def _publish_status(self) -> None:
+        if self.program_executor is not None:
+            st = self.program_executor.status
+            name, state, step, step_name, reason = (st.program, st.state, st.step_index,
+                                                    st.step_name, st.reason)
+        else:
+            name = self.program.name if self.program is not None else ""
+            state, step, step_name, reason = IDLE, -1, "", ""
+        self._status_pub.publish(program_status(name, state, step, step_name, reason,
+                                                self.get_name()))
+
+
+def create_node(**node_kwargs: Any) -> Controller:
+    """The ``controller`` node (see :mod:`clutch_twin.nodes.table`)."""
+    return Controller(**node_kwargs)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(create_node, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,83 @@
+"""Node ``temperature_sensor``: the infrared steel-plate temperature sensor of every pack.
+
+On each ``truth/temperature/<k>`` message (100 Hz) it advances pack ``k``'s
+sensor channel (``dt`` from the stamps); a timer at ``rate`` on the node's
+ROS clock publishes one reading per pack that has reported as
+``sensors/temperature/<k>`` (sensor_msgs/Temperature [°C]), stamped with the
+node clock.  Channels and noise seeds are those of the in-process bench (run
+seed 0).  Parameters: ``/**`` common ones and
+:class:`~clutch_twin.physics.sensors.TemperatureSensorParams`.
+"""
+from __future__ import annotations
+
+from typing import Any, Callable, Sequence
+
+from sensor_msgs.msg import Temperature
+
+from clutch_twin.bag.messages import CdrError, decode_temperature, encode_temperature
+from clutch_twin.nodes.common import BENCH_QOS, declare_dataclass_parameters, run_node
+from clutch_twin.nodes.wiring import (
+    SAMPLES_QOS, BenchNode, StampClock, sensor_temperature, truth_temperature)
+from clutch_twin.physics.sensors import TemperatureSensorParams, temperature_sensor
+
+NODE_NAME = "temperature_sensor"
+SEED = 0
+
+
+class TemperatureSensor(BenchNode):
+    """One IR temperature sensor per pack; readings at ``rate`` from a timer."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self.params: TemperatureSensorParams = declare_dataclass_parameters(
+            self, TemperatureSensorParams)
+        self.sensors = {k: temperature_sensor(self.params, f"temperature/{k}", SEED)
+                        for k in self.packs}
+        self.published = {k: 0 for k in self.packs}
+        self._pubs = {k: self.create_publisher(Temperature, sensor_temperature(k), BENCH_QOS)
+                      for k in self.packs}
+        for k in self.packs:
+            self.subscribe(Temperature, truth_temperature(k), self._handler(k), SAMPLES_QOS,
+                           raw=True)
+        self._timer = self.timer(1.0 / self.params.rate, self._tick)
+        self.announce(f"{self.params.rate:g} Hz")
+
+    def _handler(self, k: str) -> Callable[[bytes], None]:
+        sensor = self.sensors[k]
+        clock = StampClock(self.params.rate, self.period)
+        topic = truth_temperature(k)
+
+        def on_truth(raw: bytes) -> None:
+            try:
+                stamp, temperature, _ = decode_temperature(raw)
+            except CdrError as exc:
+                self.rejector.reject(topic, str(exc))
+                return
+            if not self.rejector.accept(topic, temperature, -273.15):
+                return
+            dt = clock.dt(stamp)
+            if dt is None:
+                self.rejector.reject(topic, f"stamp {stamp} ns is not after the previous one")
+                return
+            sensor.update(dt, temperature)
+        return on_truth
+
+    def _tick(self) -> None:
+        stamp = self.now_ns()
+        for k, sensor in self.sensors.items():
+            if sensor.value is not None:
+                self._pubs[k].publish(encode_temperature(stamp, sensor.read()))
+                self.published[k] += 1
+
+
+def create_node(**node_kwargs: Any) -> TemperatureSensor:
+    """The ``temperature_sensor`` node (see :mod:`clutch_twin.nodes.table`)."""
+    return TemperatureSensor(**node_kwargs)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(create_node, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,88 @@
+"""Node ``torque_speed_sensor``: the torque/speed sensors on the input and output shafts.
+
+On each ``truth/joint_states`` message it advances the four sensor channels
+(speed and torque of ``input_shaft`` and ``output_shaft``; ``dt`` from the
+stamps) and, when the stamp enters a new period of ``rate``, publishes one
+reading per shaft: ``sensors/torque_speed/input`` and ``.../output``
+(sensor_msgs/JointState, one joint ``input_shaft`` / ``output_shaft``,
+velocity [rad/s], effort [N·m], no position), stamped with the truth stamp.
+Channels and noise seeds are those of the in-process bench (run seed 0).
+Parameters: ``/**`` common ones and
+:class:`~clutch_twin.physics.sensors.TorqueSpeedSensorParams`.
+"""
+from __future__ import annotations
+
+from typing import Any, Sequence
+
+from sensor_msgs.msg import JointState
+
+from clutch_twin.bag.messages import CdrError, JointStateEncoder
+from clutch_twin.nodes.common import BENCH_QOS, declare_dataclass_parameters, run_node
+from clutch_twin.nodes.wiring import (
+    SAMPLES_QOS, SHAFT_JOINTS, SHAFT_TOPICS, TRUTH_JOINTS, BenchNode, JointStateDecoder, StampClock)
+from clutch_twin.physics.sensors import TorqueSpeedSensorParams, speed_sensor, torque_sensor
+
+NODE_NAME = "torque_speed_sensor"
+SEED = 0
+
+
+class TorqueSpeedSensor(BenchNode):
+    """Input and output shaft torque/speed sensors, driven by the truth stream."""
+
+    def __init__(self, **node_kwargs: Any) -> None:
+        super().__init__(NODE_NAME, **node_kwargs)
+        self.params: TorqueSpeedSensorParams = declare_dataclass_parameters(
+            self, TorqueSpeedSensorParams)
+        p = self.params
+        self.shafts = {}
+        for side, joint in SHAFT_JOINTS.items():
+            self.shafts[side] = (speed_sensor(p, joint, SEED), torque_sensor(p, joint, SEED),
+                                 JointStateEncoder([joint]),
+                                 self.create_publisher(JointState, SHAFT_TOPICS[side], BENCH_QOS))
+        self.clock = StampClock(p.rate, self.period)
+        self.published = 0
+        self._decoder = JointStateDecoder()
+        self._names: tuple[str, ...] | None = None
+        self._index: list[tuple[Any, ...]] = []
+        self.subscribe(JointState, TRUTH_JOINTS, self._on_truth, SAMPLES_QOS, raw=True)
+        self.announce(f"{self.params.rate:g} Hz")
+
+    def _bind(self, names: tuple[str, ...]) -> None:
+        missing = [j for j in SHAFT_JOINTS.values() if j not in names]
+        if missing:
+            raise KeyError(f"no joint {', '.join(missing)} in {list(names)}")
+        self._names = names
+        self._index = [(names.index(SHAFT_JOINTS[s]), *self.shafts[s]) for s in SHAFT_JOINTS]
+
+    def _on_truth(self, raw: bytes) -> None:
+        try:
+            stamp, names, _, vel, eff = self._decoder.decode(raw)
+            if names is not self._names:
+                self._bind(names)
+        except (CdrError, KeyError) as exc:
+            self.rejector.reject(TRUTH_JOINTS, str(exc))
+            return
+        dt = self.clock.dt(stamp)
+        if dt is None:
+            self.rejector.reject(TRUTH_JOINTS, f"stamp {stamp} ns is not after the previous one")
+            return
+        for i, speed, torque, _, _ in self._index:
+            speed.update(dt, vel[i])
+            torque.update(dt, eff[i])
+        if self.clock.due(stamp):
+            for _, speed, torque, enc, pub in self._index:
+                pub.publish(enc.encode(stamp, (), (speed.read(),), (torque.read(),)))
+            self.published += 1
+
+
+def create_node(**node_kwargs: Any) -> TorqueSpeedSensor:
+    """The ``torque_speed_sensor`` node (see :mod:`clutch_twin.nodes.table`)."""
+    return TorqueSpeedSensor(**node_kwargs)
+
+
+def main(args: Sequence[str] | None = None) -> int:
+    return run_node(create_node, args)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
