@@ -528,6 +528,15 @@ def _check_bag(plan: Plan, code: int) -> int:
 # -------------------------------------------------------------------- composed
 
 
+def _spin_while_ok(executor: Any, stop: threading.Event) -> None:
+    """Spin ``executor`` until ``stop`` is set or its context shuts down."""
+    try:
+        while not stop.is_set() and executor.context.ok():
+            executor.spin_once(timeout_sec=0.05)
+    except Exception:  # noqa: BLE001 - the context went away under us at shutdown
+        pass
+
+
 def composed_main(argv: Sequence[str] | None = None) -> int:
     """The one process of ``--composed``: every node on one executor.
 
@@ -541,7 +550,8 @@ def composed_main(argv: Sequence[str] | None = None) -> int:
     from rclpy.signals import SignalHandlerOptions
 
     from clutch_twin.nodes.common import (
-        NodeParamError, ShutdownSignals, ensure_localhost_discovery)
+        NodeParamError, ShutdownSignals, ensure_localhost_discovery, make_executor,
+        wants_events_executor)
     from clutch_twin.nodes.table import build_nodes
 
     parser = argparse.ArgumentParser(prog="clutch_twin.launcher composed")
@@ -558,13 +568,25 @@ def composed_main(argv: Sequence[str] | None = None) -> int:
             nodes = build_nodes(args.config, rclpy.get_default_context(),
                                 executables=[n for n in args.nodes.split(",") if n],
                                 overrides=json.loads(args.params))
-            executor = SingleThreadedExecutor()
-            for node in nodes:
+            # devices and controller on one EventsExecutor (this thread); recorder, replayer
+            # and clock, which need the SingleThreadedExecutor, on a second one in a thread
+            context = rclpy.get_default_context()
+            fast = [n for n in nodes if wants_events_executor(n)]
+            rest = [n for n in nodes if not wants_events_executor(n)]
+            executor = make_executor(context, bool(fast))
+            for node in fast or rest:
                 executor.add_node(node)
+            other = None
+            if fast and rest:
+                other = SingleThreadedExecutor(context=context)
+                for node in rest:
+                    other.add_node(node)
+                threading.Thread(target=_spin_while_ok, args=(other, signals.event), daemon=True).start()
             finished = [n for n in nodes if callable(getattr(n, "done", None))]
             while (rclpy.ok() and not signals.event.is_set()
                    and not any(n.done() for n in finished)):
                 executor.spin_once(timeout_sec=0.1)
+            signals.event.set()
             code = max([int(getattr(n, "exit_code", 0) or 0) for n in nodes] or [0])
         except (KeyboardInterrupt, ExternalShutdownException):
             pass

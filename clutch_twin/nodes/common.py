@@ -360,16 +360,33 @@ class ShutdownSignals:
         self._old.clear()
 
 
+def wants_events_executor(node: Node) -> bool:
+    """True for nodes that declare ``uses_events_executor`` (the device nodes and the controller).
+
+    rclpy's EventsExecutor halves the CPU of the 1 kHz device nodes, but it
+    crashes on raw subscriptions whose callback takes the message info and
+    busy-spins with steady-clock timers (rclpy 7.1,
+    benchmarks/ros_endpoint_cost.py), so the recorder, replayer and clock stay
+    on the SingleThreadedExecutor.
+    """
+    return bool(getattr(node, "uses_events_executor", False))
+
+
+def make_executor(context: Context, events: bool) -> Any:
+    """An EventsExecutor (``events``) or a SingleThreadedExecutor on ``context``."""
+    if events:
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor(context=context)
+    return SingleThreadedExecutor(context=context)
+
+
 def spin_node(node: Node, context: Context | None = None,
               until: Callable[[], bool] | None = None, period: float = 0.1) -> None:
-    """Spin ``node`` on a SingleThreadedExecutor until shutdown or ``until()``.
+    """Spin ``node`` until shutdown or ``until()`` (checked at least every ``period`` [s]).
 
-    ``until`` is checked at least every ``period`` [s].  SingleThreadedExecutor,
-    not rclpy's EventsExecutor: that one crashes on raw subscriptions whose
-    callback takes the message info and busy-spins a core with a 1 kHz timer
-    (rclpy 7.1, benchmarks/ros_endpoint_cost.py).
+    The executor is chosen by :func:`wants_events_executor`.
     """
-    executor = SingleThreadedExecutor(context=context or node.context)
+    executor = make_executor(context or node.context, wants_events_executor(node))
     executor.add_node(node)
     try:
         while executor.context.ok() and not (until is not None and until()):

@@ -534,6 +534,7 @@ class Watchdog:
         self.estopped = False
         self.last_ns = 0
         self.trips = 0
+        self._last_check = 0
 
     def command(self, now_ns: int) -> None:
         """An accepted command arrived."""
@@ -560,8 +561,20 @@ class Watchdog:
             self.held = False
 
     def check(self, now_ns: int) -> float | None:
-        """Seconds without a command when the watchdog trips now, else None."""
-        if self.armed and now_ns - self.last_ns > self._timeout_ns:
+        """Seconds without a command when the watchdog trips now, else None.
+
+        A node that was itself not running for more than half the timeout (a
+        starved process on a loaded machine) first takes the commands queued
+        meanwhile: the check is deferred, unless the silence exceeds twice the
+        timeout.
+        """
+        gap = now_ns - self._last_check if self._last_check else 0
+        self._last_check = now_ns
+        silence = now_ns - self.last_ns
+        if (self.armed and silence > self._timeout_ns and gap > self._timeout_ns // 2
+                and silence <= 2 * self._timeout_ns):
+            return None
+        if self.armed and silence > self._timeout_ns:
             self.armed = False
             self.held = True
             self.trips += 1
@@ -573,7 +586,7 @@ class Watchdog:
 
 
 class BenchNode(Node):
-    """Base of the device nodes and the controller.
+    """Base of the device nodes and the controller (spun on the EventsExecutor).
 
     Common parameters, rejected messages, estop, trips and CPU accounting.
 
@@ -583,6 +596,9 @@ class BenchNode(Node):
     ``callbacks`` (their count), ``trip_reason`` (the first trip of this node,
     or None).
     """
+
+    uses_events_executor = True
+
 
     def __init__(self, node_name: str, **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)

@@ -1,0 +1,73 @@
+"""Two wirings, one physics (issue 4, items 7 and 9): the DDS bench against `clutch-twin run`,
+and the bench on simulated time."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from clutch_twin.bag.reader import read_topics
+from clutch_twin.cli import main
+from clutch_twin.launcher import launch
+
+ROOT = Path(__file__).resolve().parents[1]
+HMCVT = ROOT / "config" / "hmcvt.yaml"
+ENGAGE = ROOT / "config" / "programs" / "engage.yaml"
+
+
+def engagement(bag: Path) -> tuple[float, float]:
+    """(peak |friction torque| of k1 after the valve edge [N·m], lock-up delay after the edge [s])."""
+    data = read_topics(bag, ["/bench/truth/joint_states", "/bench/valve/k1/command"])
+    cmd = data["/bench/valve/k1/command"]
+    t_cmd = float(cmd.t[np.argmax(cmd.fields["data"] >= 0.5)])
+    js = data["/bench/truth/joint_states"]
+    k1 = js.names.index("k1")
+    t = np.asarray(js.t, dtype=float)
+    after = t > t_cmd
+    eff, vel = js.fields["effort"][after, k1], js.fields["velocity"][after, k1]
+    engaged = np.abs(eff) > 1.0
+    first_torque = int(np.argmax(engaged))
+    locked = np.nonzero((np.abs(vel) < 1e-6) & (np.arange(len(vel)) > first_torque))[0]
+    assert locked.size, f"{bag}: k1 never locked up"
+    return float(np.abs(eff).max()), float(t[after][locked[0]] - t_cmd)
+
+
+def _logs(folder: Path) -> str:
+    return "\n".join(f"== {p.name}\n{p.read_text()[-2000:]}" for p in sorted(folder.glob("*.log")))
+
+
+def test_launch_over_dds_gives_the_peak_and_lock_up_of_the_in_process_run(tmp_path, ros_env):
+    ref = tmp_path / "inproc"
+    assert main(["run", "--config", str(HMCVT), "--program", str(ENGAGE), "--out", str(ref)]) == 0
+    dds = tmp_path / "dds"
+    code = launch(HMCVT, ENGAGE, record=dds, extra_env=ros_env, startup_timeout=90,
+                  log_dir=tmp_path / "logs")
+    assert code == 0, "the launched program did not end done:\n" + _logs(tmp_path / "logs")
+    peak_ref, lock_ref = engagement(ref)
+    peak_dds, lock_dds = engagement(dds)
+    assert peak_dds == pytest.approx(peak_ref, rel=0.03)
+    assert abs(lock_dds - lock_ref) <= 0.010, f"lock-up {lock_dds:.4f} s vs {lock_ref:.4f} s after the command"
+    # the validation tools read the recorder's bag like any other
+    assert main(["info", str(dds)]) == 0
+    assert main(["compare", str(ref), str(dds), "--align", "event", "--json", str(tmp_path / "m.json")]) in (0, 1)
+    assert (tmp_path / "m.json").is_file()
+
+
+def test_bench_on_simulated_time_stamps_follow_clock(tmp_path, ros_env):
+    bag = tmp_path / "sim"
+    wall = 6.0
+    code = launch(HMCVT, record=bag, controller=False, duration=wall, sim_time=0.5, extra_env=ros_env,
+                  startup_timeout=90, log_dir=tmp_path / "logs")
+    assert code == 0
+    data = read_topics(bag, ["/clock", "/bench/truth/joint_states"])
+    clock = np.asarray(data["/clock"].fields["clock"], dtype=float)
+    js = data["/bench/truth/joint_states"]
+    stamps, taken = np.asarray(js.t, dtype=float), np.asarray(js.log_t, dtype=float)
+    assert len(stamps) > 100
+    # stamps are simulated time (from 0, not the wall clock's epoch) and agree with the /clock
+    # time at which the recorder took each message
+    assert stamps.max() < 1e6 and stamps.max() <= clock.max() + 0.05
+    assert np.median(np.abs(taken - stamps)) < 0.1
+    # simulated time ran at about half the wall rate while the recorder listened
+    assert 0.35 * wall < clock.max() - clock.min() < 0.6 * wall
