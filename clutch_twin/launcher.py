@@ -34,7 +34,9 @@ import ctypes
 import importlib.util
 import json
 import os
+import shutil
 import signal
+import tempfile
 import site
 import subprocess
 import sys
@@ -365,8 +367,13 @@ class _Signals:
             signal.signal(sig, old)
 
 
-def _commands(plan: Plan, composed: bool) -> list[tuple[str, list[NodeSpec], list[str]]]:
-    """``(process name, nodes, argv)`` per process and stage, in start order."""
+def _commands(plan: Plan, composed: bool, override_dir: str | None = None
+              ) -> list[tuple[str, list[NodeSpec], list[str]]]:
+    """``(process name, nodes, argv)`` per process and stage, in start order.
+
+    Per-node parameters go into params files in ``override_dir`` (they must win
+    over the config file, see :func:`~clutch_twin.nodes.table.node_args`).
+    """
     py = sys.executable
     if composed:
         specs = plan.specs
@@ -375,7 +382,8 @@ def _commands(plan: Plan, composed: bool) -> list[tuple[str, list[NodeSpec], lis
                 "--params", json.dumps({s.executable: plan.params[s.executable] for s in specs})]
         return [("composed", specs, argv)]
     return [(s.executable, [s], [py, "-m", s.module,
-                                  *node_args(plan.config, plan.params[s.executable])])
+                                  *node_args(plan.config, plan.params[s.executable],
+                                             node=s.executable, override_dir=override_dir)])
             for s in plan.specs]
 
 
@@ -407,12 +415,14 @@ def launch(config: str | os.PathLike[str], program: str | os.PathLike[str] | Non
     children: list[Child] = []
     code = 0
     watcher: _Watcher | None = None
+    override_dir: str | None = None
     with _Signals() as signals:
         try:
             watcher = _Watcher(env_domain_id(env))
             # whoever publishes controller/status (the controller, or a replayed run)
             watcher.watch_status()
-            commands = _commands(plan, composed)
+            override_dir = tempfile.mkdtemp(prefix="clutch_twin_launch_")
+            commands = _commands(plan, composed, override_dir)
             if composed:
                 name, nodes, argv = commands[0]
                 children.append(_spawn(name, argv, nodes, env, logs))
@@ -436,6 +446,8 @@ def launch(config: str | os.PathLike[str], program: str | os.PathLike[str] | Non
             _stop_in_order(children, stop_timeout)
             if watcher is not None:
                 watcher.close()
+            if override_dir is not None:
+                shutil.rmtree(override_dir, ignore_errors=True)
     for c in children:
         rc = c.proc.returncode
         if c.stopped_by_us and rc not in (0, None, -signal.SIGINT):

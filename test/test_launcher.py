@@ -464,3 +464,22 @@ def test_node_parameters_from_the_shipped_config_equal_the_in_process_config(
                 assert declare_dataclass_parameters(node, type(expected)) == expected
         finally:
             node.destroy_node()
+
+
+def test_launcher_parameters_win_over_the_params_file(ros_domain: int, config: Path,
+                                                       tmp_path: Path) -> None:
+    """rcl lets a file's /**/<node> section beat `-p`; the launcher's override file wins."""
+    import rclpy
+    import yaml
+
+    cfg = tmp_path / "cfg.yaml"
+    data = yaml.safe_load(config.read_text())
+    data["/**/recorder"] = {"ros__parameters": {"flush_period": 0.5}}
+    cfg.write_text(yaml.safe_dump(data))
+    args = table.node_args(cfg, {"flush_period": 0.25}, node="recorder", override_dir=tmp_path)
+    with ros_context(ros_domain) as context:
+        node = rclpy.create_node("recorder", context=context, cli_args=args)
+        try:
+            assert node.declare_parameter("flush_period", 1.0).value == 0.25
+        finally:
+            node.destroy_node()

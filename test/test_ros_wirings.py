@@ -2,6 +2,7 @@
 and the bench on simulated time."""
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -37,11 +38,17 @@ def _logs(folder: Path) -> str:
     return "\n".join(f"== {p.name}\n{p.read_text()[-2000:]}" for p in sorted(folder.glob("*.log")))
 
 
-def test_launch_over_dds_gives_the_peak_and_lock_up_of_the_in_process_run(tmp_path, ros_env):
+@pytest.mark.parametrize("composed", [True, False], ids=["composed", "process_per_device"])
+def test_launch_over_dds_gives_the_peak_and_lock_up_of_the_in_process_run(tmp_path, ros_env, composed):
     ref = tmp_path / "inproc"
     assert main(["run", "--config", str(HMCVT), "--program", str(ENGAGE), "--out", str(ref)]) == 0
     dds = tmp_path / "dds"
-    code = launch(HMCVT, ENGAGE, record=dds, extra_env=ros_env, startup_timeout=90,
+    # One process per device takes ~80 % of this 2-core machine (benchmarks/bench_rates.py): a
+    # loaded CI run can starve the controller for 200 ms, which the watchdog rightly trips on.
+    # This test is about the physics, so it gives the watchdog 1 s (test_ros_safety pins 0.2 s).
+    relaxed = {} if composed else {exe: {"watchdog_timeout": 1.0} for exe in ("solenoid_valve", "drive_motor")}
+    code = launch(HMCVT, ENGAGE, record=dds, extra_env=ros_env, startup_timeout=90, composed=composed,
+                  overrides=relaxed,
                   log_dir=tmp_path / "logs")
     assert code == 0, "the launched program did not end done:\n" + _logs(tmp_path / "logs")
     peak_ref, lock_ref = engagement(ref)
@@ -57,8 +64,10 @@ def test_launch_over_dds_gives_the_peak_and_lock_up_of_the_in_process_run(tmp_pa
 def test_bench_on_simulated_time_stamps_follow_clock(tmp_path, ros_env):
     bag = tmp_path / "sim"
     wall = 6.0
+    t0 = time.monotonic()
     code = launch(HMCVT, record=bag, controller=False, duration=wall, sim_time=0.5, extra_env=ros_env,
                   startup_timeout=90, log_dir=tmp_path / "logs")
+    elapsed = time.monotonic() - t0
     assert code == 0
     data = read_topics(bag, ["/clock", "/bench/truth/joint_states"])
     clock = np.asarray(data["/clock"].fields["clock"], dtype=float)
@@ -69,5 +78,7 @@ def test_bench_on_simulated_time_stamps_follow_clock(tmp_path, ros_env):
     # time at which the recorder took each message
     assert stamps.max() < 1e6 and stamps.max() <= clock.max() + 0.05
     assert np.median(np.abs(taken - stamps)) < 0.1
-    # simulated time ran at about half the wall rate while the recorder listened
-    assert 0.35 * wall < clock.max() - clock.min() < 0.6 * wall
+    # simulated time ran at half the wall rate: the recorded /clock span is at most half of the
+    # whole launch (start-up and shut-down included) and at least most of half the run
+    span = clock.max() - clock.min()
+    assert 0.35 * wall < span <= 0.5 * elapsed + 0.2

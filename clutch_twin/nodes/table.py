@@ -162,14 +162,28 @@ def param_arg(name: str, value: Any) -> str:
 
 
 def node_args(config: str | os.PathLike[str] | None, params: Mapping[str, Any] | None = None,
-              namespace: str = NAMESPACE) -> list[str]:
+              namespace: str = NAMESPACE, *, node: str | None = None,
+              override_dir: str | os.PathLike[str] | None = None) -> list[str]:
     """The ``--ros-args`` part of a node's command line.
 
     ``-r __ns:=/<namespace> [--params-file CONFIG] [-p name:=value ...]``.
+    rcl lets a params file's ``/**/<node>`` section win over ``-p`` (a ``-p``
+    is a wildcard rule), so with ``node`` and ``override_dir`` the ``params``
+    go into ``<override_dir>/<node>.params.yaml`` (a ``/**/<node>`` section),
+    passed after CONFIG: the later file wins, so the overrides do.
     """
     args = ["--ros-args", "-r", f"__ns:=/{namespace.strip('/')}"]
     if config is not None:
         args += ["--params-file", os.fspath(config)]
+    if params and node is not None and override_dir is not None:
+        import yaml
+
+        path = os.path.join(os.fspath(override_dir), f"{node}.params.yaml")
+        values = {k: (os.fspath(v) if isinstance(v, os.PathLike) else
+                      list(v) if isinstance(v, tuple) else v) for k, v in params.items()}
+        with open(path, "w", encoding="utf-8") as fh:
+            yaml.safe_dump({f"/**/{node}": {"ros__parameters": values}}, fh, sort_keys=False)
+        return args + ["--params-file", path]
     for name, value in (params or {}).items():
         args += ["-p", param_arg(name, value)]
     return args
