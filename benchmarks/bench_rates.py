@@ -85,7 +85,9 @@ def analyse(bag: Path, packs: list[str]) -> list[tuple]:
         t = np.sort(np.asarray(td.t, dtype=float))
         dt = np.diff(t)
         nominal = 1.0 / s.rate_hz
-        err = np.abs(dt - nominal)
+        # period error of the arrivals at the recorder (its log time = reception time); the
+        # header stamps are the model's period grid, so gaps in them are samples missing
+        err = np.abs(np.diff(np.sort(np.asarray(td.log_t, dtype=float))) - nominal)
         missing = int(np.sum(np.maximum(np.round(dt / nominal) - 1, 0)[dt > 1.5 * nominal]))
         rate = (len(t) - 1) / (t[-1] - t[0])
         rows.append((s.name, len(t), rate, s.rate_hz, float(np.percentile(err, 50)),
@@ -93,15 +95,26 @@ def analyse(bag: Path, packs: list[str]) -> list[tuple]:
     return rows
 
 
+def long_program(program: Path, duration: float, folder: Path) -> Path:
+    """``program`` followed by a hold, so the bench runs about ``duration`` s after the start."""
+    import yaml
+    data = yaml.safe_load(program.read_text())
+    data["steps"].append({"name": "hold for the measurement", "wait": {"time": max(duration - 5.0, 1.0)}})
+    out = folder / "program.yaml"
+    out.write_text(yaml.safe_dump(data, sort_keys=False))
+    return out
+
+
 def run_mode(mode: str, duration: float, program: Path) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "bag"
+        program = long_program(program, duration, Path(tmp))
         env = dict(os.environ)
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         env["ROS_DOMAIN_ID"] = str(random.randint(120, 200))
         cmd = [sys.executable, "-m", "clutch_twin.cli", "launch", "--config",
                str(ROOT / "config" / "hmcvt.yaml"), "--program", str(program), "--record", str(bag),
-               "--duration", str(duration)]
+               "--duration", str(duration + 5.0)]
         if mode == "composed":
             cmd.append("--composed")
         t0 = time.monotonic()
@@ -123,6 +136,8 @@ def run_mode(mode: str, duration: float, program: Path) -> None:
         if proc.returncode not in (0, 1) or not bag.exists():
             print(output[-3000:])
             return
+        print("period error = |arrival interval at the recorder - nominal period|; missing = gaps "
+              "in the header stamps (the model's period grid)")
         print(f"{'topic':<30}{'msgs':>8}{'rate Hz':>10}{'nominal':>9}{'p50 err ms':>12}{'p99 err ms':>12}"
               f"{'missing':>9}")
         for name, n, rate, nominal, p50, p99, missing in analyse(bag, ["k1", "k2"]):
