@@ -2,6 +2,8 @@
 and the bench on simulated time."""
 from __future__ import annotations
 
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -59,6 +61,12 @@ def test_launch_over_dds_gives_the_peak_and_lock_up_of_the_in_process_run(tmp_pa
     assert main(["info", str(dds)]) == 0
     assert main(["compare", str(ref), str(dds), "--align", "event", "--json", str(tmp_path / "m.json")]) in (0, 1)
     assert (tmp_path / "m.json").is_file()
+    if composed:
+        # ... and the replayer publishes it again (own process, this test's domain)
+        done = subprocess.run([sys.executable, "-m", "clutch_twin.cli", "replay", str(dds), "--rate", "4",
+                               "--topics", "/bench/truth/joint_states", "/bench/valve/k1/command",
+                               "--duration", "2"], env=ros_env, timeout=120, capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr[-2000:]
 
 
 def test_bench_on_simulated_time_stamps_follow_clock(tmp_path, ros_env):
