@@ -23,6 +23,7 @@ from ..physics.sensors import pressure_sensor, speed_sensor, temperature_sensor,
 from ..programs.executor import Commands, Measurements
 from .config_model import BenchConfig
 from .drive import DriveTraces
+from .safety import OverpowerMonitor, plant_interlock
 
 
 @dataclass
@@ -54,7 +55,7 @@ class BenchDevices:
                                     for k in self.packs}
         self.readings = Readings()
         self.estopped = False
-        self._overpower = 0.0
+        self._overpower = OverpowerMonitor(cfg.brake, self.period)
         self.drive = DriveTraces()
         self.truth: Truth = self.plant.truth()
         self._update_sensors(self.period)
@@ -98,20 +99,8 @@ class BenchDevices:
     def interlock(self) -> str | None:
         """Why the bench must go to its safe state now (plate over-temperature, over-speed,
         brake slip power above its rating for longer than the trip time), or None."""
-        p = self.cfg.plant
-        for k, temp in self.truth.temperature.items():
-            if temp > p.interlock_temperature:
-                return (f"plate over-temperature: pack {k} at {temp:.1f} °C > "
-                        f"{p.interlock_temperature:g} °C")
-        for name, w in (("input", self.truth.velocity[1]), ("output", self.truth.velocity[2])):
-            if abs(w) > p.interlock_speed:
-                return f"over-speed: {name} shaft at {w:.1f} rad/s > {p.interlock_speed:g} rad/s"
-        b = self.brake
-        self._overpower = self._overpower + self.period if b.slip_power_exceeded else 0.0
-        if self._overpower > self.cfg.brake.overpower_trip_time:
-            return (f"brake slip power {b.slip_power / 1e3:.1f} kW above its "
-                    f"{self.cfg.brake.max_slip_power / 1e3:g} kW rating for {self._overpower:.3f} s")
-        return None
+        reason = plant_interlock(self.cfg.plant, self.truth)
+        return reason if reason is not None else self._overpower.update(self.brake)
 
     def _update_sensors(self, dt: float) -> None:
         tr = self.truth

@@ -32,8 +32,8 @@ from clutch_twin.nodes.common import (
     BENCH_QOS, NodeParamError, declare_dataclass_parameters, run_node)
 from clutch_twin.nodes.wiring import (
     BENCH_INFO, BRAKE_TORQUE, CLAMP_FORCE, INFO_QOS, LATEST_QOS, MOTOR_TORQUE, TRUTH_JOINTS,
-    BenchNode, JointField, JointStateDecoder, PeriodSchedule, bench_info_status, plant_interlock,
-    truth_temperature)
+    BenchNode, JointField, JointStateDecoder, PeriodSchedule, bench_info_status, truth_temperature)
+from clutch_twin.bench.safety import plant_interlock
 from clutch_twin.physics.drivetrain import Drivetrain, PlantParams
 from clutch_twin.physics.pack import PackParams
 from clutch_twin.physics.params import ParamError

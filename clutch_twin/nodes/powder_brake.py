@@ -23,8 +23,8 @@ from sensor_msgs.msg import JointState
 from clutch_twin.bag.messages import CdrError, JointStateEncoder
 from clutch_twin.nodes.common import BENCH_QOS, declare_dataclass_parameters, run_node
 from clutch_twin.nodes.wiring import (
-    BRAKE_COMMAND, BRAKE_TORQUE, LATEST_QOS, TRUTH_JOINTS, BenchNode, JointField, OverpowerMonitor,
-    PeriodSchedule)
+    BRAKE_COMMAND, BRAKE_TORQUE, LATEST_QOS, TRUTH_JOINTS, BenchNode, JointField, PeriodSchedule)
+from clutch_twin.bench.safety import OverpowerMonitor
 from clutch_twin.physics.brake import PowderBrake, PowderBrakeParams
 
 NODE_NAME = "powder_brake"

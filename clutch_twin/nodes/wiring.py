@@ -131,8 +131,6 @@ from clutch_twin.bag.topics import STATUS_LEVELS, check_packs
 from clutch_twin.bench.config_model import CommonParams
 from clutch_twin.nodes.common import (
     COMMAND_QOS, NodeParamError, Rejector, STATUS_QOS, declare_dataclass_parameters, log_late)
-from clutch_twin.physics.brake import PowderBrake, PowderBrakeParams
-from clutch_twin.physics.drivetrain import PlantParams, Truth
 from clutch_twin.programs.executor import ABORTED, DONE, RUNNING
 
 __all__ = [
@@ -140,9 +138,9 @@ __all__ = [
     "LATEST_QOS", "MAX_CATCH_UP", "MOTOR_TORQUE", "SAMPLES_QOS", "SHAFT_JOINTS", "SHAFT_TOPICS",
     "SPEED_COMMAND", "STATUS",
     "STATUS_SUB_QOS", "TORQUE_LIMIT", "TRUTH_JOINTS", "BenchInfo", "BenchNode", "JointField",
-    "JointStateDecoder", "OverpowerMonitor", "PeriodSchedule", "StampClock", "Watchdog",
+    "JointStateDecoder", "PeriodSchedule", "StampClock", "Watchdog",
     "bench_info_status", "command_range", "command_topics", "device_status", "parse_bench_info",
-    "plant_interlock", "program_status", "sensor_pressure", "sensor_temperature",
+    "program_status", "sensor_pressure", "sensor_temperature",
     "status_fields", "truth_pressure", "truth_temperature", "valve_command",
 ]
 
@@ -484,38 +482,6 @@ def parse_bench_info(msg: DiagnosticStatus) -> BenchInfo:
 
 
 # --------------------------------------------------------------------- safety
-
-
-def plant_interlock(params: PlantParams, truth: Truth) -> str | None:
-    """Plate over-temperature or shaft over-speed (the texts of ``BenchDevices.interlock``)."""
-    for k, temp in truth.temperature.items():
-        if temp > params.interlock_temperature:
-            return (f"plate over-temperature: pack {k} at {temp:.1f} °C > "
-                    f"{params.interlock_temperature:g} °C")
-    for name, w in (("input", truth.velocity[1]), ("output", truth.velocity[2])):
-        if abs(w) > params.interlock_speed:
-            return f"over-speed: {name} shaft at {w:.1f} rad/s > {params.interlock_speed:g} rad/s"
-    return None
-
-
-class OverpowerMonitor:
-    """Brake slip power above its rating for longer than ``overpower_trip_time``."""
-
-    def __init__(self, params: PowderBrakeParams, period: float) -> None:
-        self.params = params
-        self.period = period
-        self.time = 0.0
-
-    def update(self, brake: PowderBrake) -> str | None:
-        """Account one device period of ``brake``; the trip reason, or None."""
-        self.time = self.time + self.period if brake.slip_power_exceeded else 0.0
-        if self.time > self.params.overpower_trip_time:
-            return (f"brake slip power {brake.slip_power / 1e3:.1f} kW above its "
-                    f"{self.params.max_slip_power / 1e3:g} kW rating for {self.time:.3f} s")
-        return None
-
-    def reset(self) -> None:
-        self.time = 0.0
 
 
 class Watchdog:
