@@ -113,6 +113,8 @@ class Drivetrain:
         self._slot_motor = dl.input_slot("motor")
         self._slot_brake = dl.input_slot("brake")
         self._slots = [(k, dl.input_slot(k)) for k in self.names]
+        self._joint_names = list(JOINTS_FIXED) + self.names
+        self._truth_loop = [(k, packs[k].ratio, self._k[k], self.thermal[k]) for k in self.names]
         self._packs_loop = [(k, self._k[k], self.thermal[k],
                              self.laws[k] if isinstance(self.laws[k], TemperatureFriction) else None)
                             for k in self.names]
@@ -177,17 +179,16 @@ class Drivetrain:
         tau_brake = taus[self._kb]
         shaft_in = self.motor_torque - p.motor_inertia * acc[0]
         shaft_out = p.brake_inertia * acc[1] + tau_brake
-        names = list(JOINTS_FIXED) + self.names
         pos = [phi_in, phi_in, phi_out, phi_out]
         vel = [w_in, w_in, w_out, w_out]
         eff = [self.motor_torque, shaft_in, shaft_out, -tau_brake]
-        for k in self.names:
-            r = self.packs[k].ratio
+        temps = {}
+        for k, r, idx, th in self._truth_loop:
             pos.append(phi_in - r * phi_out)
             vel.append(w_in - r * w_out)
-            eff.append(-taus[self._k[k]])
-        temps = {k: self.thermal[k].steel_temperature for k in self.names}
-        return Truth(dl.t, names, pos, vel, eff, temps)
+            eff.append(-taus[idx])
+            temps[k] = th.steel_temperature
+        return Truth(dl.t, self._joint_names, pos, vel, eff, temps)
 
     def pack_mode(self, k: str) -> int:
         return self.driveline.frictions[self._k[k]].mode
