@@ -21,7 +21,9 @@
 #   * Inertias I1 = 0.5 (engine + input) and I2 = 1.5 kg·m² (output + brake), PHYSICS 3.5.
 #   * The Stribeck shape sigma = 2, w_s = 23 rad/s (PHYSICS 2.4a option) is flat at zero slip,
 #     so the 1 kHz truth sample before lock-up is within 1 % of the lock-up torque.
-#   scripts/calibrate_hmcvt.py re-runs the fit and prints the figures.
+#   `clutch-twin sweep --config config/hmcvt.yaml --program config/programs/engage.yaml
+#   --vary solenoid_valve.k1.line_pressure=3e6,4e6 --vary clutch_plant.k1.mu_slip=0.04,0.08,0.12
+#   --out DIR` prints the resulting figures.
 /**:
   ros__parameters:
     packs: [k1, k2]
