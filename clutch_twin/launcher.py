@@ -657,5 +657,5 @@ def add_launch_parser(subparsers: Any) -> argparse.ArgumentParser:
 if __name__ == "__main__":
     if len(sys.argv) > 1 and sys.argv[1] == "composed":
         raise SystemExit(composed_main(sys.argv[2:]))
-    raise SystemExit(f"usage: python -m clutch_twin.launcher composed ... "
-                     f"(or clutch-twin launch --help)")
+    raise SystemExit("usage: python -m clutch_twin.launcher composed ... "
+                     "(or clutch-twin launch --help)")

@@ -1,11 +1,10 @@
 """Element tests of the driveline solver (issue 2, item 5)."""
 from __future__ import annotations
 
-import math
 
 import pytest
 
-from clutch_twin.physics.driveline import BACKWARD, FORWARD, FREE, STUCK, Driveline, DrivelineError
+from clutch_twin.physics.driveline import BACKWARD, FREE, STUCK, Driveline, DrivelineError
 from clutch_twin.physics.friction import ConstantFriction, StribeckFriction
 
 

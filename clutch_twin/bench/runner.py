@@ -14,7 +14,6 @@ from pathlib import Path
 from typing import Any
 
 from ..bag.writer import BagWriter
-from ..physics.driveline import STUCK
 from ..programs.executor import Commands, ProgramExecutor
 from ..programs.schema import Program
 from .config_model import BenchConfig

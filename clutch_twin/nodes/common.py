@@ -45,41 +45,31 @@ __all__ = [
 #: The bench namespace of DESIGN §3 (nodes are started with ``__ns:=/bench``).
 NAMESPACE = "/bench"
 
+def reliable_qos(depth: int, *, latched: bool = False) -> QoSProfile:
+    """RELIABLE, KEEP_LAST ``depth``; TRANSIENT_LOCAL when ``latched``, else VOLATILE."""
+    return QoSProfile(
+        reliability=ReliabilityPolicy.RELIABLE,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
 #: Every bench publisher (sensors, truth, clock): reliable, so the recorder
 #: gets every sample; best-effort subscribers connect too.
-BENCH_QOS = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    durability=DurabilityPolicy.VOLATILE,
-)
+BENCH_QOS = reliable_qos(10)
 
 #: Command topics (valve, motor, brake, estop), publishers and subscribers.
-COMMAND_QOS = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    durability=DurabilityPolicy.VOLATILE,
-)
+COMMAND_QOS = reliable_qos(10)
 
 #: ``controller/status`` publisher: reliable and transient-local, so a late
 #: subscriber (the launcher) still sees the last state.  Volatile
 #: subscribers, the recorder's included, are compatible with it.
-STATUS_QOS = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
+STATUS_QOS = reliable_qos(10, latched=True)
 
 #: The recorder's subscriptions: reliable, with a deep queue so that a
 #: momentarily slow bag write does not drop 1 kHz samples.
-RECORDER_QOS = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
-    durability=DurabilityPolicy.VOLATILE,
-)
+RECORDER_QOS = reliable_qos(1000)
 
 DISCOVERY_RANGE_VAR = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 

@@ -19,11 +19,10 @@ from typing import Any, Sequence
 
 from sensor_msgs.msg import JointState
 
-from clutch_twin.bag.messages import CdrError, JointStateEncoder
+from clutch_twin.bag.messages import JointStateEncoder
 from clutch_twin.nodes.common import BENCH_QOS, declare_dataclass_parameters, run_node
 from clutch_twin.nodes.wiring import (
-    LATEST_QOS, MOTOR_TORQUE, SPEED_COMMAND, TORQUE_LIMIT, TRUTH_JOINTS, BenchNode, JointField,
-    PeriodSchedule)
+    MOTOR_TORQUE, SPEED_COMMAND, TORQUE_LIMIT, BenchNode, PeriodSchedule)
 from clutch_twin.physics.motor import DriveMotor, DriveMotorParams
 
 NODE_NAME = "drive_motor"
@@ -38,9 +37,7 @@ class DriveMotorNode(BenchNode):
         self.motor = DriveMotor(self.params)
         self.speed_command: float | None = None
         self.torque_limit: float | None = None
-        self.speed = 0.0
         self.schedule = PeriodSchedule(self.period)
-        self._speed_field = JointField("motor", "velocity")
         self._pub = self.create_publisher(JointState, MOTOR_TORQUE, BENCH_QOS)
         self._enc = JointStateEncoder(["motor"])
         self.enable_trips()
@@ -48,7 +45,7 @@ class DriveMotorNode(BenchNode):
         self.subscribe_command(TORQUE_LIMIT, self._on_torque_limit)
         self.follow_commands([SPEED_COMMAND, TORQUE_LIMIT], watchdog=True)
         self.subscribe_estop()
-        self.subscribe(JointState, TRUTH_JOINTS, self._on_truth, LATEST_QOS, raw=True)
+        self.follow_joint_speed("motor")
         self._timer = self.timer(self.period, self._tick)
         self.announce(f"{self.params.motor_type} drive")
 
@@ -58,12 +55,6 @@ class DriveMotorNode(BenchNode):
 
     def _on_torque_limit(self, value: float) -> None:
         self.torque_limit = value
-
-    def _on_truth(self, raw: bytes) -> None:
-        try:
-            _, self.speed = self._speed_field.read(raw)
-        except (CdrError, KeyError) as exc:
-            self.rejector.reject(TRUTH_JOINTS, str(exc))
 
     def on_estop(self, active: bool) -> None:
         if active:

@@ -20,10 +20,10 @@ from typing import Any, Sequence
 
 from sensor_msgs.msg import JointState
 
-from clutch_twin.bag.messages import CdrError, JointStateEncoder
+from clutch_twin.bag.messages import JointStateEncoder
 from clutch_twin.nodes.common import BENCH_QOS, declare_dataclass_parameters, run_node
 from clutch_twin.nodes.wiring import (
-    BRAKE_COMMAND, BRAKE_TORQUE, LATEST_QOS, TRUTH_JOINTS, BenchNode, JointField, PeriodSchedule)
+    BRAKE_COMMAND, BRAKE_TORQUE, BenchNode, PeriodSchedule)
 from clutch_twin.bench.safety import OverpowerMonitor
 from clutch_twin.physics.brake import PowderBrake, PowderBrakeParams
 
@@ -39,28 +39,20 @@ class PowderBrakeNode(BenchNode):
         self.brake = PowderBrake(self.params)
         self.overpower = OverpowerMonitor(self.params, self.period)
         self.current = 0.0
-        self.speed = 0.0
         self.schedule = PeriodSchedule(self.period)
-        self._speed_field = JointField("brake", "velocity")
         self._pub = self.create_publisher(JointState, BRAKE_TORQUE, BENCH_QOS)
         self._enc = JointStateEncoder(["brake"])
         self.enable_trips()
         self.subscribe_command(BRAKE_COMMAND, self._on_current)
         self.follow_commands([BRAKE_COMMAND])
         self.subscribe_estop()
-        self.subscribe(JointState, TRUTH_JOINTS, self._on_truth, LATEST_QOS, raw=True)
+        self.follow_joint_speed("brake")
         self._timer = self.timer(self.period, self._tick)
         self.announce()
 
     # ------------------------------------------------------------ callbacks
     def _on_current(self, value: float) -> None:
         self.current = value
-
-    def _on_truth(self, raw: bytes) -> None:
-        try:
-            _, self.speed = self._speed_field.read(raw)
-        except (CdrError, KeyError) as exc:
-            self.rejector.reject(TRUTH_JOINTS, str(exc))
 
     def on_estop(self, active: bool) -> None:
         self.overpower.reset()

@@ -123,14 +123,16 @@ from typing import Any, Callable, Mapping, Sequence
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64
 
-from clutch_twin.bag.messages import decode_joint_state, encode_bool, encode_status
+from clutch_twin.bag.messages import CdrError, decode_joint_state, encode_bool, encode_status
 from clutch_twin.bag.topics import STATUS_LEVELS, check_packs
 from clutch_twin.bench.config_model import CommonParams
 from clutch_twin.nodes.common import (
-    COMMAND_QOS, NodeParamError, Rejector, STATUS_QOS, declare_dataclass_parameters, log_late)
+    COMMAND_QOS, NodeParamError, Rejector, STATUS_QOS, declare_dataclass_parameters, log_late,
+    reliable_qos)
 from clutch_twin.programs.executor import ABORTED, DONE, RUNNING
 
 __all__ = [
@@ -202,40 +204,20 @@ def command_range(topic: str) -> tuple[float | None, float | None]:
 
 
 #: ``internal/bench_info``: latched, so a controller started later still gets it.
-INFO_QOS = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
+INFO_QOS = reliable_qos(1, latched=True)
 
 #: Subscriptions whose node holds only the latest value (the plant's internal inputs,
 #: the drive's and the brake's speed feedback, the controller's measurements): a node
 #: that falls behind takes the newest sample instead of working through a backlog.
-LATEST_QOS = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    durability=DurabilityPolicy.VOLATILE,
-)
+LATEST_QOS = reliable_qos(1)
 
 #: Subscriptions of the sensor nodes, which integrate every truth sample: a deep
 #: queue rides out a burst (a late publisher catching up) without losing one.
-SAMPLES_QOS = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=200,
-    durability=DurabilityPolicy.VOLATILE,
-)
+SAMPLES_QOS = reliable_qos(200)
 
 #: Subscriptions to ``controller/status``: reliable and volatile, compatible
 #: with transient-local and volatile publishers alike.
-STATUS_SUB_QOS = QoSProfile(
-    reliability=ReliabilityPolicy.RELIABLE,
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    durability=DurabilityPolicy.VOLATILE,
-)
+STATUS_SUB_QOS = reliable_qos(10)
 
 #: Whole device periods a node runs in one timer tick at most; beyond, periods are skipped.
 MAX_CATCH_UP = 50
@@ -615,6 +597,19 @@ class BenchNode(Node):
     def timer(self, period: float, callback: Callable[[], Any]) -> Any:
         """A timer on the node's ROS clock (sim time honoured)."""
         return self.create_timer(period, self.metered(callback), clock=self.get_clock())
+
+    def follow_joint_speed(self, joint: str) -> None:
+        """Keep ``self.speed`` [rad/s] at the velocity of ``joint`` in ``truth/joint_states``
+        (the device's own encoder); bad buffers are rejected."""
+        self.speed = 0.0
+        field = JointField(joint, "velocity")
+
+        def on_truth(raw: bytes) -> None:
+            try:
+                _, self.speed = field.read(raw)
+            except (CdrError, KeyError) as exc:
+                self.rejector.reject(TRUTH_JOINTS, str(exc))
+        self.subscribe(JointState, TRUTH_JOINTS, on_truth, LATEST_QOS, raw=True)
 
     def subscribe_command(self, topic: str, accept: Callable[[float], None] | None = None) -> Any:
         """Float64 command topic: values in :func:`command_range` go to ``accept`` (and feed
