@@ -347,18 +347,11 @@ class Driveline:
 
     # ----------------------------------------------------------------- inputs
     def input_slot(self, name: str) -> int:
-        """Index of input ``name`` for :meth:`set_input_value`."""
+        """Index of input ``name`` in :meth:`inputs_for_step`."""
         try:
             return self._input_index[name]
         except KeyError:
             raise DrivelineError(f"{name}: no such input (known: {sorted(self._input_index)})") from None
-
-    def set_input_value(self, slot: int, value: float) -> None:
-        """Fast path: set a constant input by slot (the input must already be a constant)."""
-        if not -math.inf < value < math.inf or callable(self._inputs[slot]):
-            self.set_input(next(n for n, i in self._input_index.items() if i == slot), value)
-            return
-        self._inputs[slot] = value
 
     def inputs_for_step(self) -> list[Any]:
         """The input vector to fill in place (constants only) before :meth:`commit_inputs`."""
@@ -719,11 +712,7 @@ class Driveline:
         """Momentum-conserving projection of the speeds onto mode ``key``'s constraints."""
         m = self._mode(key)
         w = m.P @ (self._J * np.array(self.w))
-        massless = self._J == 0.0
-        if massless.any() and m.P.any():
-            # massless nodes carry no momentum: their speed follows the constraints
-            pass
-        self.w = [float(x) for x in w]
+        self.w = [float(x) for x in w]   # massless nodes carry no momentum: P sets their speed
 
     def _project_initial(self) -> None:
         rows = self._gear_rows
