@@ -66,15 +66,33 @@
 /**/clutch_plant:
   ros__parameters:
     physics_step: 1.0e-4           # s
-    motor_inertia: 0.3             # kg·m²; engine flywheel   } I1 = 0.5 (PHYSICS 3.5)
-    input_inertia: 0.2             # kg·m²; input shaft, drums }
-    output_inertia: 5.7            # kg·m²; output side       } I2 = 1.5 at k1 (PHYSICS 3.5):
-    brake_inertia: 0.3             # kg·m²; brake rotor       } 6.0 / ratio² = 1.5
-    initial_input_speed: 230.383   # rad/s = 2200 r/min (HMCVT study)
-    initial_slip: 104.720          # rad/s = 1000 r/min initial slip of k1 (HMCVT study)
-    initial_slip_pack: k1
+    # The driveline network (README "The bench as a driveline network"): one mapping per
+    # element, keyed by its name, with a type:.  truth/joint_states: one joint per inertia,
+    # then one per clutch, in this order.
+    motor:                         # engine flywheel           } I1 = 0.5 (PHYSICS 3.5)
+      type: inertia
+      J: 0.3                       # kg·m²
+      w0: 230.383                  # rad/s = 2200 r/min (HMCVT study)
+    input_shaft:                   # input shaft, pack drums   }
+      type: inertia
+      J: 0.2                       # kg·m²
+      torque: input_coupling       # the input torque sensor measures the coupling's torque
+    output_shaft:                  # output side               } I2 = 1.5 at k1 (PHYSICS 3.5):
+      type: inertia
+      J: 5.7                       # kg·m²                      } 6.0 / ratio² = 1.5
+      torque: output_coupling
+    brake:                         # powder-brake rotor        }
+      type: inertia
+      J: 0.3                       # kg·m²
+    input_coupling: {type: rigid, a: motor, b: input_shaft}
+    output_coupling: {type: rigid, a: output_shaft, b: brake}
+    engine: {type: torque, at: motor, input: motor_torque}   # drive_motor's torque
     k1:
+      type: wet_pack               # clamp force from solenoid_valve k1
+      a: input_shaft
+      b: output_shaft
       ratio: 2.0                   # HM1 path, input/output speed when locked [ASSUMED]
+      initial_slip: 104.720        # rad/s = 1000 r/min initial slip of k1 (HMCVT study)
       friction_surfaces: 12
       r_outer: 0.06545             # m (130.9 mm OD)
       r_inner: 0.0505              # m (101.0 mm ID)
@@ -89,6 +107,9 @@
         oil_temperature: 60.0      # °C (the study's friction data are at 60 °C)
         initial_temperature: 60.0
     k2:
+      type: wet_pack
+      a: input_shaft
+      b: output_shaft
       ratio: 1.5                   # HM2 path: upshift [ASSUMED]
       friction_surfaces: 12
       r_outer: 0.06545
@@ -103,6 +124,7 @@
       thermal:
         oil_temperature: 60.0
         initial_temperature: 60.0
+    load: {type: brake, at: brake, input: brake_torque}       # powder_brake's torque
 
 /**/drive_motor:
   ros__parameters:

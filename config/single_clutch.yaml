@@ -31,14 +31,18 @@
 /**/clutch_plant:
   ros__parameters:
     physics_step: 1.0e-4
-    motor_inertia: 0.35            # kg·m²; [ASSUMED] 45 kW motor rotor
-    input_inertia: 0.05            # kg·m²; [ASSUMED] couplings, shaft, drum
-    output_inertia: 0.05           # kg·m²; [ASSUMED] hub, shaft, sensor
-    brake_inertia: 0.25            # kg·m²; [ASSUMED] CZ-500 rotor
-    initial_input_speed: 0.0
-    initial_slip: 0.0
-    initial_slip_pack: ""
+    # The driveline network (README "The bench as a driveline network").
+    motor: {type: inertia, J: 0.35, w0: 0.0}          # kg·m²; [ASSUMED] 45 kW motor rotor
+    input_shaft: {type: inertia, J: 0.05, torque: input_coupling}   # [ASSUMED] couplings, shaft, drum
+    output_shaft: {type: inertia, J: 0.05, w0: 0.0, torque: output_coupling}  # [ASSUMED] hub, shaft, sensor
+    brake: {type: inertia, J: 0.25}                   # kg·m²; [ASSUMED] CZ-500 rotor
+    input_coupling: {type: rigid, a: motor, b: input_shaft}
+    output_coupling: {type: rigid, a: output_shaft, b: brake}
+    drive: {type: torque, at: motor, input: motor_torque}
     k1:
+      type: wet_pack               # clamp force from solenoid_valve k1
+      a: input_shaft
+      b: output_shaft
       ratio: 1.0
       friction_surfaces: 12        # 6 friction plates x 2 faces
       r_outer: 0.06545             # m (friction plate OD 130.9 mm)
@@ -64,6 +68,7 @@
         oil_heat_transfer: 1000.0  # W/(m²·K); [ASSUMED] 500-2000
         oil_temperature: 20.0      # °C ambient of the FE runs
         initial_temperature: 20.0
+    load: {type: brake, at: brake, input: brake_torque}
 
 /**/drive_motor:
   ros__parameters:

@@ -21,6 +21,11 @@ ENGAGE = ROOT / "config" / "programs" / "engage.yaml"
 SHIFT = ROOT / "config" / "programs" / "hm1_to_hm2.yaml"
 
 
+def inertia(cfg, *names: str) -> float:
+    """Sum of the named network inertias [kg·m²]."""
+    return sum(cfg.network.inertia(n).J for n in names)
+
+
 def engage(*overrides: str):
     cfg = load_bench_config(HMCVT, list(overrides))
     return run_program(cfg, load_program(ENGAGE, cfg.packs), None)
@@ -83,8 +88,8 @@ def test_friction_work_equals_heat_into_plates_plus_heat_to_oil():
 def test_ratio_weighted_angular_momentum_is_conserved_without_motor_and_brake_torque():
     cfg = load_bench_config(HMCVT, ["drive_motor.motor_type=electric", "clutch_plant.k2.drag_coefficient=0.0"])
     dev = BenchDevices(cfg)
-    p, r1 = cfg.plant, cfg.pack["k1"].ratio
-    j_in, j_out = p.motor_inertia + p.input_inertia, p.output_inertia + p.brake_inertia
+    r1 = cfg.pack["k1"].ratio
+    j_in, j_out = inertia(cfg, "motor", "input_shaft"), inertia(cfg, "output_shaft", "brake")
 
     def momentum() -> float:
         w_in, w_out = dev.plant.speeds()
@@ -105,8 +110,8 @@ def test_locked_pack_transmits_exactly_the_constraint_torque():
     for _ in range(2000):
         dev.step(cmd)
     assert dev.plant.pack_mode("k1") == 0
-    p, rb = cfg.plant, cfg.pack["k1"].ratio
-    j1, j2 = p.motor_inertia + p.input_inertia, p.output_inertia + p.brake_inertia
+    rb = cfg.pack["k1"].ratio
+    j1, j2 = inertia(cfg, "motor", "input_shaft"), inertia(cfg, "output_shaft", "brake")
     tr = dev.truth
     tm, tb = tr.effort[0], -tr.effort[3]
     # J1*rb*a_out = Tm - T, J2*a_out = rb*T - Tb  ->  T = (J2*Tm + J1*rb*Tb)/(J2 + J1*rb²)
@@ -210,8 +215,8 @@ def _set(section: str, *keys_value):
 
 @pytest.mark.parametrize("edit, key, reason", [
     (_set("clutch_plant", "k1", "mu_statik", 0.1), "clutch_plant.k1.mu_statik", "unknown parameter"),
-    (_set("clutch_plant", "motor_inertia", "heavy"), "clutch_plant.motor_inertia", "expected a number"),
-    (_set("clutch_plant", "output_inertia", -1.0), "clutch_plant.output_inertia", "must be >= 0"),
+    (_set("clutch_plant", "motor", "J", "heavy"), "clutch_plant.motor.J", "expected a number"),
+    (_set("clutch_plant", "output_shaft", "J", -1.0), "clutch_plant.output_shaft.J", "must be > 0"),
     (_set("solenoid_valve", "k1", "line_pressure", 7.0e6), "solenoid_valve.k1.line_pressure",
      "exceeds the pack limit"),
     (_set("solenoid_valve", "k3", {"line_pressure": 3.0e6}), "solenoid_valve.k3.line_pressure", "unknown pack"),

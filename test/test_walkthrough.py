@@ -9,8 +9,7 @@ from clutch_twin.cli import main
 ROOT = Path(__file__).resolve().parents[1]
 CFG = ROOT / "config"
 INITIAL = ["clutch_plant.k1.thermal.initial_temperature=40", "clutch_plant.k1.thermal.oil_temperature=40",
-           "clutch_plant.initial_input_speed=104.72", "clutch_plant.initial_slip=104.72",
-           "clutch_plant.initial_slip_pack=k1"]
+           "clutch_plant.motor.w0=104.72"]     # output shaft at 0: 104.72 rad/s initial slip of k1
 
 
 def _twin(out: Path, measured: Path, *extra: str) -> None:
@@ -31,7 +30,7 @@ def test_daq_csv_to_pass_fail_report(tmp_path, capsys):
     _twin(tmp_path / "twin0", measured)
     assert main(["compare", str(measured), str(tmp_path / "twin0"), "--signals", spec]) == 1
     # with the bench's output inertia the twin is within the tolerances: exit 0, report written
-    _twin(tmp_path / "twin1", measured, "clutch_plant.output_inertia=2.0")
+    _twin(tmp_path / "twin1", measured, "clutch_plant.output_shaft.J=2.0")
     report, js = tmp_path / "report", tmp_path / "metrics.json"
     assert main(["compare", str(measured), str(tmp_path / "twin1"), "--signals", spec,
                  "--report", str(report), "--json", str(js)]) == 0

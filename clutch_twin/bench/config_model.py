@@ -5,8 +5,10 @@ Sections (DESIGN §4 node names) and their keys:
 * ``/**``: ``packs`` (list of pack names, e.g. ``[k1, k2]``)
 * ``solenoid_valve``: ``<k>.*`` -> :class:`~clutch_twin.physics.hydraulics.HydraulicParams`
 * ``clutch_plant``: top-level -> :class:`~clutch_twin.physics.drivetrain.PlantParams`;
-  ``<k>.*`` -> :class:`~clutch_twin.physics.pack.PackParams`;
-  ``<k>.thermal.*`` -> :class:`~clutch_twin.physics.thermal.ThermalParams`
+  the driveline network: one nested mapping per element with a ``type:`` key
+  (:mod:`clutch_twin.bench.network`), e.g. ``k1: {type: wet_pack, ...}``; or the
+  legacy two-node form (:class:`~clutch_twin.physics.drivetrain.LegacyPlantParams`
+  keys, ``<k>.*`` -> PackParams, ``<k>.thermal.*`` -> ThermalParams)
 * ``drive_motor`` -> DriveMotorParams; ``powder_brake`` -> PowderBrakeParams
 * ``torque_speed_sensor``, ``pressure_sensor``, ``temperature_sensor`` -> sensor params
 * ``controller`` -> :class:`ControllerParams`
@@ -15,19 +17,22 @@ The same file is what the ROS nodes take with ``--ros-args --params-file``.
 """
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from ..config import ConfigError, ParamsFile, apply_overrides, build, load_params_file, pack_names
 from ..physics.brake import PowderBrakeParams
-from ..physics.drivetrain import PlantParams
+from ..physics.drivetrain import LegacyPlantParams, PlantParams, legacy_network
+from ..physics.network import NetworkError, NetworkSpec
 from ..physics.hydraulics import HydraulicParams
 from ..physics.motor import DriveMotorParams
 from ..physics.pack import PackParams
 from ..physics.params import ParamError, param
 from ..physics.sensors import PressureSensorParams, TemperatureSensorParams, TorqueSpeedSensorParams
 from ..physics.thermal import ThermalParams
+from .network import check_bindings, parse_network
 
 
 @dataclass
@@ -72,10 +77,12 @@ class BenchConfig:
     pressure_sensor: PressureSensorParams
     temperature_sensor: TemperatureSensorParams
     controller: ControllerParams
+    network: NetworkSpec | None = None
 
     @property
     def ratios(self) -> dict[str, float]:
-        return {k: self.pack[k].ratio for k in self.packs}
+        """Gear ratio of each pack's flange b (input / output speed when locked)."""
+        return {k: float(getattr(self.network.friction(k).params, "ratio", 1.0)) for k in self.packs}
 
 
 def _per_pack(pf: ParamsFile, node: str, packs: Sequence[str],
@@ -107,28 +114,18 @@ def bench_config(pf: ParamsFile) -> BenchConfig:
         raise ConfigError(path, f"solenoid_valve.{key}", "expected <pack>.<parameter> "
                           f"(packs: {', '.join(packs)})")
     hydraulics = {k: build(HydraulicParams, per[k], file=path, prefix=f"solenoid_valve.{k}") for k in packs}
-    per, top = _per_pack(pf, "clutch_plant", packs)
-    plant = build(PlantParams, top, file=path, prefix="clutch_plant")
+    plant, network, pack, thermal = plant_config(pf.nodes.get("clutch_plant", {}), packs, file=path)
     try:
         plant.substeps(common.device_period)
     except ParamError as exc:
         raise ConfigError(path, "/**.device_period", exc.reason) from None
-    if plant.initial_slip_pack and plant.initial_slip_pack not in packs:
-        raise ConfigError(path, "clutch_plant.initial_slip_pack",
-                          f"unknown pack {plant.initial_slip_pack!r} (packs: {', '.join(packs)})")
-    pack, thermal = {}, {}
-    for k in packs:
-        own = {key: v for key, v in per[k].items() if not key.startswith("thermal.")}
-        th = {key[len("thermal."):]: v for key, v in per[k].items() if key.startswith("thermal.")}
-        pack[k] = build(PackParams, own, file=path, prefix=f"clutch_plant.{k}")
-        thermal[k] = build(ThermalParams, th, file=path, prefix=f"clutch_plant.{k}.thermal")
-
+    check_bindings(network, file=path, devices=BENCH_DEVICES, clamp=packs)
     def section(node: str, cls: type) -> Any:
         return build(cls, pf.nodes.get(node, {}), file=path, prefix=node)
 
-    return BenchConfig(
+    cfg = BenchConfig(
         path=path, params=pf, packs=packs, common=common, plant=plant, pack=pack, thermal=thermal,
-        hydraulics=hydraulics,
+        hydraulics=hydraulics, network=network,
         motor=section("drive_motor", DriveMotorParams),
         brake=section("powder_brake", PowderBrakeParams),
         torque_speed_sensor=section("torque_speed_sensor", TorqueSpeedSensorParams),
@@ -136,12 +133,81 @@ def bench_config(pf: ParamsFile) -> BenchConfig:
         temperature_sensor=section("temperature_sensor", TemperatureSensorParams),
         controller=section("controller", ControllerParams),
     )
+    ts = cfg.torque_speed_sensor
+    for key, at in (("input_at", ts.input_at), ("output_at", ts.output_at)):
+        if network.inertia(at) is None:
+            raise ConfigError(path, f"torque_speed_sensor.{key}", f"no inertia {at!r} in the network "
+                              f"(inertias: {', '.join(i.name for i in network.inertias)})")
+    return cfg
+
+
+#: the in-process bench's scalar device outputs -> the device producing it
+BENCH_DEVICES = {"motor_torque": "drive_motor", "brake_torque": "powder_brake"}
+
+
+def is_network_form(own: Mapping[str, Any]) -> bool:
+    """True if ``clutch_plant``'s parameters describe the network (some ``NAME.type``)."""
+    return any(k.count(".") == 1 and k.endswith(".type") for k in own)
+
+
+def plant_config(own: Mapping[str, Any], packs: Sequence[str], *, file: str, prefix: str = "clutch_plant"
+                 ) -> tuple[PlantParams, NetworkSpec, dict[str, PackParams], dict[str, ThermalParams]]:
+    """``clutch_plant``'s own parameters -> (plant params, network, wet-pack params, thermal params).
+
+    Network form: top-level keys are PlantParams, every ``NAME.*`` an element.  Legacy form
+    (no ``type:``): LegacyPlantParams keys and ``<k>.*`` pack sections."""
+    plant_keys = {f.name for f in dataclasses.fields(PlantParams)}
+    if is_network_form(own):
+        top = {k: v for k, v in own.items() if "." not in k}
+        elems = {k: v for k, v in own.items() if "." in k}
+        for k in top:
+            if k not in plant_keys:
+                raise ConfigError(file, f"{prefix}.{k}", "unknown parameter (known: "
+                                  f"{', '.join(sorted(plant_keys))}; elements are mappings with a type:)")
+        for k in elems:
+            if k.split(".", 1)[0] in plant_keys:
+                raise ConfigError(file, f"{prefix}.{k}", "an element may not be named after a plant parameter")
+        plant = build(PlantParams, top, file=file, prefix=prefix)
+        network = parse_network(elems, file=file, prefix=prefix)
+        pack = {f.name: f.params for f in network.frictions if isinstance(f.params, PackParams)}
+        thermal = {f.name: f.sections["thermal"] for f in network.frictions if "thermal" in f.sections}
+        return plant, network, pack, thermal
+    per = {k: {} for k in packs}
+    top: dict[str, Any] = {}
+    for key, value in own.items():
+        head, _, rest = key.partition(".")
+        if rest and head in per:
+            per[head][rest] = value
+        elif rest:
+            raise ConfigError(file, f"{prefix}.{key}", f"unknown pack {head!r} (packs: {', '.join(packs)}); "
+                              "network elements need a type: key")
+        else:
+            top[key] = value
+    plant_top = {k: v for k, v in top.items() if k in plant_keys}
+    legacy_top = {k: v for k, v in top.items() if k not in plant_keys}
+    plant = build(PlantParams, plant_top, file=file, prefix=prefix, allow_unknown=True)
+    legacy = build(LegacyPlantParams, legacy_top, file=file, prefix=prefix)
+    if legacy.initial_slip_pack and legacy.initial_slip_pack not in packs:
+        raise ConfigError(file, f"{prefix}.initial_slip_pack",
+                          f"unknown pack {legacy.initial_slip_pack!r} (packs: {', '.join(packs)})")
+    pack, thermal = {}, {}
+    for k in packs:
+        own_k = {key: v for key, v in per[k].items() if not key.startswith("thermal.")}
+        th = {key[len("thermal."):]: v for key, v in per[k].items() if key.startswith("thermal.")}
+        pack[k] = build(PackParams, own_k, file=file, prefix=f"{prefix}.{k}")
+        thermal[k] = build(ThermalParams, th, file=file, prefix=f"{prefix}.{k}.thermal")
+    try:
+        network = legacy_network(legacy, pack, thermal)
+    except NetworkError as exc:
+        raise ConfigError(file, f"{prefix}.{exc.key}", exc.reason) from None
+    return plant, network, pack, thermal
 
 
 #: parameter dataclasses of each device section: (key prefix pattern, class); "<k>" = a pack name
 SCHEMA: dict[str, list[tuple[str, type]]] = {
     "solenoid_valve": [("<k>.", HydraulicParams)],
-    "clutch_plant": [("", PlantParams), ("<k>.", PackParams), ("<k>.thermal.", ThermalParams)],
+    "clutch_plant": [("", PlantParams), ("", LegacyPlantParams), ("<k>.", PackParams),
+                     ("<k>.thermal.", ThermalParams)],
     "drive_motor": [("", DriveMotorParams)],
     "powder_brake": [("", PowderBrakeParams)],
     "torque_speed_sensor": [("", TorqueSpeedSensorParams)],
@@ -151,9 +217,22 @@ SCHEMA: dict[str, list[tuple[str, type]]] = {
 }
 
 
-def schema_default(node: str, name: str, packs: Sequence[str]) -> tuple[bool, Any]:
-    """``(True, default)`` if ``node.name`` is a declared bench parameter, else ``(False, None)``."""
-    import dataclasses
+def schema_default(node: str, name: str, packs: Sequence[str],
+                   types: Mapping[str, str] | None = None) -> tuple[bool, Any]:
+    """``(True, default)`` if ``node.name`` is a declared bench parameter, else ``(False, None)``.
+
+    ``types``: network element name -> ``type:`` (a friction element's Params and Sections)."""
+    head, _, rest = name.partition(".")
+    if node == "clutch_plant" and types and head in types:
+        from ..physics.elements import FRICTION_TYPES
+        cls = FRICTION_TYPES.get(types[head])
+        if cls is not None:
+            sec, _, field = rest.partition(".")
+            target = cls.Sections.get(sec) if field else cls.Params
+            for f in dataclasses.fields(target) if target else ():
+                if f.name == (field or rest) and f.metadata:
+                    return True, f.default if f.default is not dataclasses.MISSING else f.default_factory()
+        return False, None
     for prefix, cls in SCHEMA.get(node, []):
         for k in (packs if "<k>" in prefix else [""]):
             lead = prefix.replace("<k>", k)
@@ -180,7 +259,9 @@ def load_bench_config(path: str | Path, overrides: Sequence[str] = ()) -> BenchC
             target = item.split("=", 1)[0].strip()
             node, _, name = target.partition(".")
             if node in SCHEMA and name and name not in pf.get(node):
-                known, default = schema_default(node, name, packs)
+                own = pf.nodes.get("clutch_plant", {})
+                types = {k[:-5]: v for k, v in own.items() if k.count(".") == 1 and k.endswith(".type")}
+                known, default = schema_default(node, name, packs, types)
                 if known:
                     pf.nodes.setdefault(node, {})[name] = default
         pf = apply_overrides(pf, overrides)

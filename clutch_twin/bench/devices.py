@@ -45,14 +45,17 @@ class BenchDevices:
         self.valves = {k: ClutchHydraulics(cfg.hydraulics[k]) for k in self.packs}
         self.motor = DriveMotor(cfg.motor)
         self.brake = PowderBrake(cfg.brake)
-        self.plant = Drivetrain(cfg.plant, cfg.pack, cfg.thermal, self.period)
+        self.plant = Drivetrain(cfg.plant, cfg.network, self.period)
         ts = cfg.torque_speed_sensor
+        names = self.plant.truth().names
+        self._shaft_index = {"input": names.index(ts.input_at), "output": names.index(ts.output_at)}
         self.speed_sensors = {s: speed_sensor(ts, f"{s}_shaft", seed) for s in ("input", "output")}
         self.torque_sensors = {s: torque_sensor(ts, f"{s}_shaft", seed) for s in ("input", "output")}
         self.pressure_sensors = {k: pressure_sensor(cfg.pressure_sensor, f"pressure/{k}", seed)
                                  for k in self.packs}
         self.temperature_sensors = {k: temperature_sensor(cfg.temperature_sensor, f"temperature/{k}", seed)
                                     for k in self.packs}
+        self._shafts = {"input": ts.input_at, "output": ts.output_at}
         self.readings = Readings()
         self.estopped = False
         self._overpower = OverpowerMonitor(cfg.brake, self.period)
@@ -99,16 +102,17 @@ class BenchDevices:
     def interlock(self) -> str | None:
         """Why the bench must go to its safe state now (plate over-temperature, over-speed,
         brake slip power above its rating for longer than the trip time), or None."""
-        reason = plant_interlock(self.cfg.plant, self.truth)
+        reason = plant_interlock(self.cfg.plant, self.truth, self._shafts)
         return reason if reason is not None else self._overpower.update(self.brake)
 
     def _update_sensors(self, dt: float) -> None:
         tr = self.truth
         v, e = tr.velocity, tr.effort
-        self.speed_sensors["input"].update(dt, v[1])
-        self.speed_sensors["output"].update(dt, v[2])
-        self.torque_sensors["input"].update(dt, e[1])
-        self.torque_sensors["output"].update(dt, e[2])
+        i, o = self._shaft_index["input"], self._shaft_index["output"]
+        self.speed_sensors["input"].update(dt, v[i])
+        self.speed_sensors["output"].update(dt, v[o])
+        self.torque_sensors["input"].update(dt, e[i])
+        self.torque_sensors["output"].update(dt, e[o])
         for k in self.packs:
             self.pressure_sensors[k].update(dt, self.valves[k].pressure)
             self.temperature_sensors[k].update(dt, tr.temperature[k])

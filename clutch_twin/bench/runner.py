@@ -113,7 +113,7 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
     efforts: dict[str, list[float]] = {k: [] for k in packs}
     powers: dict[str, float] = {k: 0.0 for k in packs}
     max_temp: dict[str, float] = dict(dev.truth.temperature)
-    pack_cols = [(k, 4 + i, efforts[k].append) for i, k in enumerate(packs)]
+    pack_cols = [(k, dev.truth.names.index(k), efforts[k].append) for k in packs]
     n = 0
     try:
         ex.start(0.0)

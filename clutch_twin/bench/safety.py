@@ -6,19 +6,34 @@ texts are what ``controller/status`` reports as the reason.
 """
 from __future__ import annotations
 
+from typing import Mapping
+
 from ..physics.brake import PowderBrake, PowderBrakeParams
 from ..physics.drivetrain import PlantParams, Truth
 
 
-def plant_interlock(params: PlantParams, truth: Truth) -> str | None:
-    """Plate over-temperature or shaft over-speed now, or None."""
+SHAFTS = {"input": "input_shaft", "output": "output_shaft"}
+
+
+def plant_interlock(params: PlantParams, truth: Truth,
+                    shafts: Mapping[str, str] = SHAFTS) -> str | None:
+    """Plate over-temperature or over-speed now, or None.
+
+    Over-speed is checked on the measured shafts first (``shafts``: sensor label ->
+    inertia, reported as "input shaft"), then on every other inertia of the network."""
     for k, temp in truth.temperature.items():
         if temp > params.interlock_temperature:
             return (f"plate over-temperature: pack {k} at {temp:.1f} °C > "
                     f"{params.interlock_temperature:g} °C")
-    for name, w in (("input", truth.velocity[1]), ("output", truth.velocity[2])):
-        if abs(w) > params.interlock_speed:
-            return f"over-speed: {name} shaft at {w:.1f} rad/s > {params.interlock_speed:g} rad/s"
+    names, vel, lim = truth.names, truth.velocity, params.interlock_speed
+    for label, joint in shafts.items():
+        if joint in names[:truth.inertias]:
+            w = vel[names.index(joint)]
+            if abs(w) > lim:
+                return f"over-speed: {label} shaft at {w:.1f} rad/s > {lim:g} rad/s"
+    for i in range(truth.inertias):
+        if abs(vel[i]) > lim:
+            return f"over-speed: {names[i]} at {vel[i]:.1f} rad/s > {lim:g} rad/s"
     return None
 
 

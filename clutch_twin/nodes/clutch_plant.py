@@ -1,4 +1,8 @@
-"""Node ``clutch_plant``: driveline, clutch packs and plate temperatures (``Drivetrain``).
+"""Node ``clutch_plant``: the bench's driveline network and plate temperatures (``Drivetrain``).
+
+The network comes from the node's parameters exactly as ``clutch-twin run`` reads
+it (:func:`clutch_twin.bench.config_model.plant_config`): every parameter
+``NAME.KEY`` of an element with ``NAME.type`` (or the legacy two-node form).
 
 Holds the latest value of each internal input -- ``internal/clamp_force``
 (clamp force per pack [N]), ``internal/motor_torque`` [N·m] and
@@ -8,20 +12,20 @@ substeps inside ``Drivetrain.step``; at most
 :data:`~clutch_twin.nodes.wiring.MAX_CATCH_UP` periods per tick, the excess
 is skipped and counted in ``skipped_periods``).  After each period it
 publishes ``truth/joint_states`` (sensor_msgs/JointState: ``motor``,
-``input_shaft``, ``output_shaft``, ``brake`` and one joint per pack, velocity
-= slip, effort = friction torque) and, at 100 Hz, ``truth/temperature/<k>``
+one joint per network inertia, then one per clutch, velocity = slip,
+effort = friction torque, in the declared order) and, at 100 Hz, ``truth/temperature/<k>``
 (sensor_msgs/Temperature [°C]), stamped with the plant time.  At start it
 publishes ``internal/bench_info`` once, latched (packs, ratios, device
 period).  Until the bench starts (the first command or a status running,
 wiring doc) the plant holds its initial state.  Interlocks: plate
 over-temperature and over-speed (wiring doc).
 Parameters: ``/**`` common ones,
-:class:`~clutch_twin.physics.drivetrain.PlantParams` (top level),
-:class:`~clutch_twin.physics.pack.PackParams` (``<k>.*``) and
-:class:`~clutch_twin.physics.thermal.ThermalParams` (``<k>.thermal.*``).
+:class:`~clutch_twin.physics.drivetrain.PlantParams` (top level) and the network's
+elements (``NAME.*``, declared from the params file as given).
 """
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Sequence
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -29,17 +33,20 @@ from sensor_msgs.msg import JointState, Temperature
 
 from clutch_twin.bag.messages import CdrError, JointStateEncoder, encode_temperature
 from clutch_twin.nodes.common import (
-    BENCH_QOS, NodeParamError, declare_dataclass_parameters, run_node)
+    BENCH_QOS, NodeParamError, run_node)
 from clutch_twin.nodes.wiring import (
     BENCH_INFO, BRAKE_TORQUE, CLAMP_FORCE, INFO_QOS, LATEST_QOS, MOTOR_TORQUE, TRUTH_JOINTS,
     BenchNode, JointField, JointStateDecoder, PeriodSchedule, bench_info_status, truth_temperature)
+from clutch_twin.bench.config_model import BENCH_DEVICES, CommonParams, plant_config
+from clutch_twin.bench.network import check_bindings
 from clutch_twin.bench.safety import plant_interlock
+from clutch_twin.config import ConfigError
 from clutch_twin.physics.drivetrain import Drivetrain, PlantParams
-from clutch_twin.physics.pack import PackParams
 from clutch_twin.physics.params import ParamError
-from clutch_twin.physics.thermal import ThermalParams
 
 NODE_NAME = "clutch_plant"
+#: parameters rclpy itself declares
+_ROS_OWN = {"use_sim_time", "start_type_description_service"}
 TRUTH_TEMPERATURE_RATE = 100.0  # Hz (DESIGN §3)
 
 
@@ -48,21 +55,19 @@ class ClutchPlant(BenchNode):
 
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
-        self.params: PlantParams = declare_dataclass_parameters(self, PlantParams)
-        self.pack_params = {k: declare_dataclass_parameters(self, PackParams, f"{k}.")
-                            for k in self.packs}
-        self.thermal_params = {k: declare_dataclass_parameters(self, ThermalParams,
-                                                               f"{k}.thermal.")
-                               for k in self.packs}
+        own = self._declare_plant_parameters()
+        try:
+            self.params, self.network, self.pack_params, _ = plant_config(
+                own, self.packs, file=f"{self.get_name()} parameters")
+            check_bindings(self.network, file=f"{self.get_name()} parameters", devices=BENCH_DEVICES,
+                           clamp=self.packs)
+        except ConfigError as exc:
+            raise NodeParamError(exc.key.removeprefix("clutch_plant."), exc.reason) from None
         try:
             self.params.substeps(self.period)
         except ParamError as exc:
             raise NodeParamError("device_period", exc.reason) from None
-        if self.params.initial_slip_pack and self.params.initial_slip_pack not in self.packs:
-            raise NodeParamError("initial_slip_pack", f"unknown pack "
-                                 f"{self.params.initial_slip_pack!r} (packs: "
-                                 f"{', '.join(self.packs)})")
-        self.plant = Drivetrain(self.params, self.pack_params, self.thermal_params, self.period)
+        self.plant = Drivetrain(self.params, self.network, self.period)
         self.truth = self.plant.truth()
         self.motor_torque = 0.0
         self.brake_torque = 0.0
@@ -84,10 +89,22 @@ class ClutchPlant(BenchNode):
         self.follow_commands([])
         self.subscribe_estop()
         self._info_pub.publish(bench_info_status(
-            self.packs, {k: p.ratio for k, p in self.pack_params.items()}, self.period,
-            self.get_name()))
+            self.packs, {k: float(getattr(self.network.friction(k).params, "ratio", 1.0))
+                         for k in self.packs}, self.period, self.get_name()))
         self._timer = self.timer(self.period, self._tick)
         self.announce(f"{self.plant.substeps} physics substeps per period")
+
+    def _declare_plant_parameters(self) -> dict[str, Any]:
+        """This node's own parameters from the params file, in file order (declared as given)."""
+        skip = {f.name for f in dataclasses.fields(CommonParams)} | _ROS_OWN
+        own: dict[str, Any] = {}
+        for name, p in self._parameter_overrides.items():
+            if name in skip or name.startswith("qos_overrides."):
+                continue
+            if not self.has_parameter(name):
+                self.declare_parameter(name, p.value)
+            own[name] = self.get_parameter(name).value
+        return own
 
     @property
     def skipped_periods(self) -> int:

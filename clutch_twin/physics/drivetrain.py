@@ -1,56 +1,50 @@
-"""The bench drivetrain as one driveline network (DESIGN §1, PHYSICS 2.5).
+"""The bench's mechanical plant built from its driveline network (DESIGN §1, PHYSICS 2.5).
 
-Drive motor -> input shaft -> each pack (through its own gear) -> output shaft
--> powder brake.  Motor rotor and input shaft are one rigid node ``input``
-(J = motor_inertia + input_inertia), output shaft and brake rotor one node
-``output`` (J = output_inertia + brake_inertia); each pack is a clutch element
-from ``input`` to ``output`` whose driven flange is geared (``ratio_b`` = pack
-ratio), so a clutch-to-clutch shift and a tie-up of two packs are solved by the
-driveline's stick-slip logic.  The powder brake is a brake element on
-``output`` with ``mu = 1, cgeo = 1`` and the brake torque as normal force: it
-opposes rotation and holds at standstill up to its torque.
+:class:`Drivetrain` turns a :class:`~.network.NetworkSpec` into one
+:class:`~.driveline.Driveline`: rigidly coupled inertias become one solver node
+(their ``J`` summed), every other connection and friction element an element of
+the driveline, each device input channel (``motor_torque``, ``brake_torque``,
+``load_torque``, ``clamp_force`` of an element) an input slot.  One
+:meth:`Drivetrain.step` advances one device period (e.g. 1 ms) in physics substeps
+(e.g. 0.1 ms) with the device inputs held, then calls every friction element's
+``after_period`` (plate temperatures) with its mean friction power.
 
-One :meth:`Drivetrain.step` advances one device period (e.g. 1 ms) in physics
-substeps (e.g. 0.1 ms) with the device torques held, then updates the plate
-temperatures from the exact friction work of the period.
+Truth (``truth/joint_states``): one joint per named inertia (position, speed and
+*effort*: the torque through the rigid coupling or spring named by the inertia's
+``torque:`` key, positive from its flange ``a`` to ``b``, or else the sum of the
+applied torques on it -- device torques, loads, springs, brakes and clutches), then
+one per friction element with a joint (clutches: position/velocity of flange ``a``
+minus ``ratio`` times flange ``b`` -- the slip -- and effort the friction torque
+transmitted from ``a`` to ``b``), in declaration order.
+
+:class:`LegacyPlantParams` is the legacy two-node form of the params file
+(``motor_inertia`` ... ``initial_slip_pack`` and ``<k>.*`` pack sections), which
+:func:`legacy_network` translates into the equivalent network.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Mapping, Sequence
+from typing import Any, Mapping, Sequence
 
-from .driveline import STUCK, Driveline
-from .friction import ConstantFriction, TemperatureFriction
-from .pack import PackParams
+from .driveline import STUCK, Driveline, DrivelineError
+from .elements.brake import BrakeParams, PlainBrake
+from .elements.wet_pack import PackParams, WetPack
+from .network import (NONNEGATIVE_CHANNELS, ConnectionSpec, FrictionSpec, InertiaSpec, NetworkError,
+                      NetworkSpec, rigid_clusters)
 from .params import ParamError, param
-from .thermal import PlateThermal, ThermalParams
+from .thermal import ThermalParams
 
 
 @dataclass
 class PlantParams:
-    """Mechanical parameters of the bench (params file: ``clutch_plant: ...``)."""
+    """Plant parameters (params file: ``clutch_plant: ...``, beside the network's elements)."""
 
     physics_step: float = param(1e-4, "s", "driveline integration step (<= 0.1 ms)",
                                 min=1e-6, max=1e-4)
-    motor_inertia: float = param(0.3, "kg*m^2", "drive motor / engine rotor inertia", min=0.0)
-    input_inertia: float = param(0.2, "kg*m^2", "input shaft and pack drums", min=0.0)
-    output_inertia: float = param(1.2, "kg*m^2", "output shaft, pack hubs reflected, load side", min=0.0)
-    brake_inertia: float = param(0.3, "kg*m^2", "powder-brake rotor", min=0.0)
-    initial_input_speed: float = param(0.0, "rad/s", "input shaft speed at t = 0")
-    initial_slip: float = param(0.0, "rad/s", "slip of initial_slip_pack at t = 0 (input minus "
-                                "ratio times output speed); sets the initial output speed")
-    initial_slip_pack: str = param("", "-", "pack whose initial slip is initial_slip ('' = output "
-                                   "starts at input speed / ratio of the first pack)")
     interlock_temperature: float = param(350.0, "degC", "plate over-temperature interlock: above it "
                                          "the bench goes to its safe state (IR sensor top: 380 degC)")
-    interlock_speed: float = param(550.0, "rad/s", "over-speed interlock on either shaft (5250 r/min)",
+    interlock_speed: float = param(550.0, "rad/s", "over-speed interlock on every inertia (5250 r/min)",
                                    min=0.0, min_exclusive=True)
-
-    def check(self) -> None:
-        if self.motor_inertia + self.input_inertia <= 0.0:
-            raise ParamError("input_inertia", "motor_inertia + input_inertia must be > 0")
-        if self.output_inertia + self.brake_inertia <= 0.0:
-            raise ParamError("output_inertia", "output_inertia + brake_inertia must be > 0")
 
     def substeps(self, device_period: float) -> int:
         """Physics steps per device period; ParamError unless a whole number."""
@@ -61,85 +55,168 @@ class PlantParams:
         return int(round(n))
 
 
+@dataclass
+class LegacyPlantParams:
+    """The legacy two-node form of ``clutch_plant`` (no ``type:`` elements; ``<k>.*`` packs)."""
+
+    motor_inertia: float = param(0.3, "kg*m^2", "drive motor / engine rotor inertia", min=0.0)
+    input_inertia: float = param(0.2, "kg*m^2", "input shaft and pack drums", min=0.0)
+    output_inertia: float = param(1.2, "kg*m^2", "output shaft, pack hubs reflected", min=0.0)
+    brake_inertia: float = param(0.3, "kg*m^2", "powder-brake rotor", min=0.0)
+    initial_input_speed: float = param(0.0, "rad/s", "input shaft speed at t = 0")
+    initial_slip: float = param(0.0, "rad/s", "slip of initial_slip_pack at t = 0 (input "
+                                "minus ratio times output speed); sets the initial output speed")
+    initial_slip_pack: str = param("", "-", "pack whose initial slip is initial_slip ('' = "
+                                   "output starts at input speed / ratio of the first pack)")
+
+    def check(self) -> None:
+        if self.motor_inertia + self.input_inertia <= 0.0:
+            raise ParamError("input_inertia", "motor_inertia + input_inertia must be > 0")
+        if self.output_inertia + self.brake_inertia <= 0.0:
+            raise ParamError("output_inertia", "output_inertia + brake_inertia must be > 0")
+
+
+#: the legacy plant's joints (and the wet bench's inertia names in the network form)
 JOINTS_FIXED = ("motor", "input_shaft", "output_shaft", "brake")
+
+def legacy_network(plant: LegacyPlantParams, packs: Mapping[str, PackParams],
+                   thermal: Mapping[str, ThermalParams]) -> NetworkSpec:
+    """The network equivalent to the legacy two-node plant: motor + input shaft rigid,
+    each pack from the input shaft to the output shaft (geared), output shaft + brake
+    rotor rigid, the powder brake a ``brake`` element ``load`` on the rotor."""
+    if not packs:
+        raise NetworkError("packs", "the legacy plant needs at least one pack")
+    names = list(packs)
+    ref = plant.initial_slip_pack or names[0]
+    if ref not in packs:
+        raise NetworkError("initial_slip_pack", f"unknown pack {ref!r} (packs: {', '.join(names)})")
+    inertias = [InertiaSpec("motor", plant.motor_inertia, plant.initial_input_speed),
+                InertiaSpec("input_shaft", plant.input_inertia, None, torque="motor_coupling"),
+                InertiaSpec("output_shaft", plant.output_inertia, None, torque="brake_coupling"),
+                InertiaSpec("brake", plant.brake_inertia, None)]
+    conns = [ConnectionSpec("motor_coupling", "rigid", {"a": "motor", "b": "input_shaft"}),
+             ConnectionSpec("brake_coupling", "rigid", {"a": "output_shaft", "b": "brake"}),
+             ConnectionSpec("drive", "torque", {"at": "motor", "input": "motor_torque"})]
+    fr = [FrictionSpec(k, WetPack, p, "input_shaft", "output_shaft", {"thermal": thermal[k]},
+                       "clamp_force", (plant.initial_slip if plant.initial_slip_pack else 0.0)
+                       if k == ref else None) for k, p in packs.items()]
+    fr.append(FrictionSpec("load", PlainBrake, BrakeParams(), None, "brake", {}, "brake_torque"))
+    order = [i.name for i in inertias] + [c.name for c in conns] + [f.name for f in fr]
+    return NetworkSpec(inertias, conns, fr, order)
 
 
 @dataclass
 class Truth:
     """Ground truth at one instant (DESIGN §3 ``truth/*``)."""
     t: float
-    names: list[str]                  # motor, input_shaft, output_shaft, brake, packs...
-    position: list[float]             # rad (packs: relative angle)
-    velocity: list[float]             # rad/s (packs: slip = w_in - ratio * w_out)
-    effort: list[float]               # N·m (packs: friction torque transmitted)
-    temperature: dict[str, float]     # steel-plate temperature per pack, degC
+    names: list[str]                  # inertias, then friction elements (declared order)
+    position: list[float]             # rad (friction elements: relative angle)
+    velocity: list[float]             # rad/s (friction elements: slip w_a - ratio * w_b)
+    effort: list[float]               # N·m (friction elements: friction torque a -> b)
+    temperature: dict[str, float]     # steel-plate temperature per wet pack, degC
+    inertias: int = 0                 # the first ``inertias`` joints are inertias
 
 
 class Drivetrain:
-    """The bench's mechanical plant: driveline, packs and their plate temperatures."""
+    """The bench's mechanical plant: the network's driveline and its friction elements."""
 
-    def __init__(self, plant: PlantParams, packs: Mapping[str, PackParams],
-                 thermal: Mapping[str, ThermalParams], device_period: float = 1e-3) -> None:
-        if not packs:
-            raise ValueError("the drivetrain needs at least one pack")
+    def __init__(self, plant: PlantParams, network: NetworkSpec, device_period: float = 1e-3) -> None:
         self.params = plant
-        self.packs = dict(packs)
-        self.names = list(packs)
-        self.laws = {k: p.make_law() for k, p in packs.items()}
-        self.thermal = {k: PlateThermal(thermal[k], packs[k].face_area * packs[k].friction_surfaces)
-                        for k in packs}
-        for k, law in self.laws.items():
-            if isinstance(law, TemperatureFriction):
-                law.temperature = self.thermal[k].steel_temperature
-        w_in = plant.initial_input_speed
-        ref = plant.initial_slip_pack or self.names[0]
-        if ref not in packs:
-            raise ParamError("initial_slip_pack", f"unknown pack {ref!r} (packs: {', '.join(self.names)})")
-        w_out = (w_in - (plant.initial_slip if plant.initial_slip_pack else 0.0)) / packs[ref].ratio
-        spec = {
-            "inertias": {"input": {"J": plant.motor_inertia + plant.input_inertia, "w0": w_in},
-                         "output": {"J": plant.output_inertia + plant.brake_inertia, "w0": w_out}},
-            "torques": {"motor": {"at": "input", "torque": 0.0}},
-            "clutches": {k: p.element("input", "output", self.laws[k]) for k, p in packs.items()},
-            "brakes": {"brake": {"at": "output", "cgeo": 1.0, "fn_max": 1.0, "peak": 1.0,
-                                 "friction": ConstantFriction(1.0), "fn": 0.0}},
-        }
-        self.driveline = Driveline(spec, dt=plant.physics_step)
+        self.network = network
+        root, members = rigid_clusters(network)
+        self._root = root
+        spec = _driveline_spec(network, root, members)
+        self.elements = {f.name: f.create(root[f.a] if f.a else None, root[f.b])
+                         for f in network.frictions}
+        spec["frictions"] = self.elements
+        try:
+            self.driveline = dl = Driveline(spec, dt=plant.physics_step)
+        except DrivelineError as exc:
+            raise NetworkError("network", str(exc)) from None
         self.device_period = device_period
         self.substeps = plant.substeps(device_period)
-        self._k = {k: self.driveline.friction_index(k) for k in self.names}
-        self._kb = self.driveline.friction_index("brake")
-        dl = self.driveline
-        self._slot_motor = dl.input_slot("motor")
-        self._slot_brake = dl.input_slot("brake")
-        self._slots = [(k, dl.input_slot(k)) for k in self.names]
-        self._joint_names = list(JOINTS_FIXED) + self.names
-        self._truth_loop = [(k, packs[k].ratio, self._k[k], self.thermal[k]) for k in self.names]
-        self._packs_loop = [(k, self._k[k], self.thermal[k],
-                             self.laws[k] if isinstance(self.laws[k], TemperatureFriction) else None)
-                            for k in self.names]
+        node = dl._node_index
+        self._node_of = {i.name: node[root[i.name]] for i in network.inertias}
+        bindings = network.bindings()
+        self._slots = {ch: [dl.input_slot(n) for n in names]
+                       for ch, names in bindings.items() if ch != "clamp_force"}
+        self.names = list(bindings.get("clamp_force", []))      # clamp-force elements
+        self._clamp = [(k, dl.input_slot(k)) for k in self.names]
+        self._k = {f.name: dl.friction_index(f.name) for f in network.frictions}
+        self.thermal = {k: el.thermal for k, el in self.elements.items() if isinstance(el, WetPack)}
+        self.packs = {k: el.pack for k, el in self.elements.items() if isinstance(el, WetPack)}
+        self._joint_names = network.joint_names()
+        self._truth_frictions = [(f.name, self._k[f.name], self.elements[f.name])
+                                 for f in network.frictions if f.cls.truth_joint]
+        self._temps = [(k, el) for k, el in self.elements.items() if hasattr(el, "temperature")]
+        self._period_loop = [(k, self._k[k], el) for k, el in self.elements.items()]
+        self._effort = [self._effort_plan(i) for i in network.inertias]
+        self._J = {i.name: i.J for i in network.inertias}
         self.motor_torque = 0.0
         self.brake_torque = 0.0
+        self.inputs: dict[str, float] = {ch: 0.0 for ch in self._slots}
         self.normal_force = {k: 0.0 for k in self.names}
-        self._work_prev = {k: 0.0 for k in self.names}
-        self.friction_power = {k: 0.0 for k in self.names}   # mean over the last period, W
-        self.lock_events: list[tuple[float, str, int, int]] = []
+        self._work_prev = {k: 0.0 for k in self.elements}
+        self.friction_power = {k: 0.0 for k in self.elements}   # mean over the last period, W
 
     @property
     def t(self) -> float:
         return self.driveline.t
 
-    def step(self, motor_torque: float, brake_torque: float, normal_force: Mapping[str, float]) -> None:
-        """Advance one device period with the given motor torque [N·m], brake
-        torque magnitude [N·m] and pack press forces [N]."""
+    # ------------------------------------------------------------ build helpers
+    def _effort_plan(self, inertia: InertiaSpec) -> tuple[str, Any]:
+        """How the joint effort of ``inertia`` is computed: ("applied", name),
+        ("coupling", (sign, side members)) or ("spring", spring index)."""
+        if not inertia.torque:
+            return ("applied", inertia.name)
+        c = next(c for c in self.network.connections if c.name == inertia.torque)
+        if c.type == "spring":
+            idx = [s.name for s in self.driveline.springs].index(c.name)
+            return ("spring", idx)
+        side_a, side_b = _split_cluster(self.network, self._root, c)
+        terms = self._term_counts()
+        na, nb = sum(terms[m] for m in side_a), sum(terms[m] for m in side_b)
+        return ("coupling", (1.0, side_a) if na <= nb else (-1.0, side_b))
+
+    def _term_counts(self) -> dict[str, int]:
+        count = {i.name: 0 for i in self.network.inertias}
+        for c in self.network.connections:
+            p = c.params
+            for key in ("at", "a", "b", "sun", "ring", "carrier"):
+                if c.type != "rigid" and key in p and p[key] in count:
+                    count[p[key]] += 1
+        for f in self.network.frictions:
+            for x in (f.a, f.b):
+                if x in count:
+                    count[x] += 2
+        return count
+
+    # ------------------------------------------------------------ stepping
+    def step(self, motor_torque: float, brake_torque: float, normal_force: Mapping[str, float],
+             inputs: Mapping[str, float] | None = None) -> None:
+        """Advance one device period with the motor torque [N·m], the brake torque
+        magnitude [N·m], the clamp force [N] of every clamp-force element, and any
+        other channel in ``inputs`` (e.g. ``{"load_torque": 12.0}``)."""
         dl = self.driveline
         self.motor_torque = motor_torque
         self.brake_torque = tb = brake_torque if brake_torque > 0.0 else 0.0
         u = dl.inputs_for_step()
-        u[self._slot_motor] = motor_torque
-        u[self._slot_brake] = tb
+        slots = self._slots
+        for s in slots.get("motor_torque", ()):
+            u[s] = motor_torque
+        for s in slots.get("brake_torque", ()):
+            u[s] = tb
+        if inputs:
+            for ch, v in inputs.items():
+                if ch not in slots:
+                    raise NetworkError(f"inputs.{ch}", f"no element is bound to channel {ch!r} "
+                                       f"(bound: {', '.join(sorted(slots))})")
+                v = v if (v > 0.0 or ch not in NONNEGATIVE_CHANNELS) else 0.0
+                self.inputs[ch] = v
+                for s in slots[ch]:
+                    u[s] = v
         nf = self.normal_force
-        for k, slot in self._slots:
+        for k, slot in self._clamp:
             fn = normal_force.get(k, 0.0)
             fn = fn if fn > 0.0 else 0.0
             nf[k] = fn
@@ -150,53 +227,189 @@ class Drivetrain:
         work = dl.work
         prev = self._work_prev
         power = self.friction_power
-        for k, idx, th, law in self._packs_loop:
+        for k, idx, el in self._period_loop:
             w = work[idx]
             p = (w - prev[k]) / period
             prev[k] = w
             power[k] = p
-            th.step(period, p)
-            if law is not None:
-                law.temperature = th.steel_temperature
+            el.after_period(period, p)
 
     def estop_state(self) -> None:
         """Remove motor torque at once (the valves drain in the hydraulics)."""
         self.motor_torque = 0.0
-        self.driveline.set_input("motor", 0.0)
+        u = self.driveline.inputs_for_step()
+        for s in self._slots.get("motor_torque", ()):
+            u[s] = 0.0
+
+    def speed(self, inertia: str) -> float:
+        """Speed [rad/s] of a named inertia."""
+        return self.driveline.w[self._node_of[inertia]]
+
+    def channel_speed(self, channel: str) -> float:
+        """Speed [rad/s] of the inertia the (first) element bound to ``channel`` acts on."""
+        name = self.network.bindings()[channel][0]
+        c = next((c for c in self.network.connections if c.name == name), None)
+        at = c.params["at"] if c is not None else self.network.friction(name).b
+        return self.speed(at)
 
     def speeds(self) -> tuple[float, float]:
-        """(input, output) shaft speeds [rad/s]."""
-        w = self.driveline.w
-        return w[0], w[1]
+        """(motor-side, brake-side) speeds [rad/s]: where motor_torque and brake_torque act."""
+        return self.channel_speed("motor_torque"), self.channel_speed("brake_torque")
+
+    # ------------------------------------------------------------ outputs
+    def applied_torques(self, taus: Sequence[float]) -> dict[str, float]:
+        """Sum of the applied (non-constraint) torques on every named inertia [N·m]."""
+        dl = self.driveline
+        t = dl.t
+        w, phi = dl.w, dl.phi
+        out = {i.name: 0.0 for i in self.network.inertias}
+        for c in self.network.connections:
+            p = c.params
+            if c.type == "torque":
+                out[p["at"]] += dl._input_value(dl.input_slot(c.name), t)
+            elif c.type == "quadratic_load":
+                n = self._node_of[p["at"]]
+                out[p["at"]] += p["tau_nominal"] * (w[n] / p["w_nominal"]) ** 2
+            elif c.type == "spring":
+                na, nb = self._node_of[p["a"]], self._node_of[p["b"]]
+                s = p.get("c", 0.0) * (phi[nb] - phi[na] - p.get("phi_rel0", 0.0)) \
+                    + p.get("d", 0.0) * (w[nb] - w[na])
+                out[p["b"]] -= s
+                out[p["a"]] += s
+        for f in self.network.frictions:
+            el = self.elements[f.name]
+            tau = taus[self._k[f.name]]
+            if el.mode != STUCK:
+                tau = tau + el.drag(dl._w_rel(el, w))
+            out[f.b] -= el.rb * tau
+            if f.a is not None:
+                out[f.a] += tau
+        return out
 
     def truth(self) -> Truth:
         """Ground truth of every rotating part now."""
         dl = self.driveline
         acc, taus = dl.sample()
-        p = self.params
-        w_in, w_out = dl.w[0], dl.w[1]
-        phi_in, phi_out = dl.phi[0], dl.phi[1]
-        tau_brake = taus[self._kb]
-        shaft_in = self.motor_torque - p.motor_inertia * acc[0]
-        shaft_out = p.brake_inertia * acc[1] + tau_brake
-        pos = [phi_in, phi_in, phi_out, phi_out]
-        vel = [w_in, w_in, w_out, w_out]
-        eff = [self.motor_torque, shaft_in, shaft_out, -tau_brake]
-        temps = {}
-        for k, r, idx, th in self._truth_loop:
-            pos.append(phi_in - r * phi_out)
-            vel.append(w_in - r * w_out)
+        w, phi = dl.w, dl.phi
+        applied = self.applied_torques(taus)
+        node_of = self._node_of
+        pos, vel, eff = [], [], []
+        for inertia, (how, what) in zip(self.network.inertias, self._effort):
+            n = node_of[inertia.name]
+            pos.append(phi[n])
+            vel.append(w[n])
+            if how == "applied":
+                eff.append(applied[what])
+            elif how == "coupling":
+                sign, side = what
+                s = 0.0
+                for m in side:
+                    s += applied[m] - self._J[m] * acc[node_of[m]]
+                eff.append(s if sign > 0 else -s)
+            else:
+                sp = dl.springs[what]
+                eff.append(-(sp.c * (phi[sp.b] - phi[sp.a] - sp.phi_rel0) + sp.d * (w[sp.b] - w[sp.a])))
+        for k, idx, el in self._truth_frictions:
+            pa = phi[el.a] if el.a >= 0 else 0.0
+            wa = w[el.a] if el.a >= 0 else 0.0
+            pos.append(pa - el.rb * phi[el.b])
+            vel.append(wa - el.rb * w[el.b])
             eff.append(-taus[idx])
-            temps[k] = th.steel_temperature
-        return Truth(dl.t, self._joint_names, pos, vel, eff, temps)
+        temps = {k: el.temperature for k, el in self._temps}
+        return Truth(dl.t, self._joint_names, pos, vel, eff, temps, len(self.network.inertias))
 
     def pack_mode(self, k: str) -> int:
         return self.driveline.frictions[self._k[k]].mode
 
     def pack_work(self, k: str) -> float:
-        """Cumulative friction work of pack ``k`` [J]."""
+        """Cumulative friction work of friction element ``k`` [J]."""
         return self.driveline.work[self._k[k]]
 
     def stuck_times(self, k: str) -> Sequence[float]:
-        """Times [s] at which pack ``k`` locked up."""
+        """Times [s] at which friction element ``k`` locked up."""
         return [t for t, name, old, new in self.driveline.events if name == k and new == STUCK]
+
+
+def _split_cluster(net: NetworkSpec, root: Mapping[str, str], cut: ConnectionSpec) -> tuple[list[str], list[str]]:
+    """Members of the rigid cluster on the ``a`` and ``b`` side of rigid coupling ``cut``."""
+    adj: dict[str, list[str]] = {}
+    for c in net.connections:
+        if c.type == "rigid" and c is not cut:
+            adj.setdefault(c.params["a"], []).append(c.params["b"])
+            adj.setdefault(c.params["b"], []).append(c.params["a"])
+
+    def reach(start: str) -> list[str]:
+        seen, todo = {start}, [start]
+        while todo:
+            x = todo.pop()
+            for y in adj.get(x, []):
+                if y not in seen:
+                    seen.add(y)
+                    todo.append(y)
+        return [i.name for i in net.inertias if i.name in seen]
+    return reach(cut.params["a"]), reach(cut.params["b"])
+
+
+def _driveline_spec(net: NetworkSpec, root: Mapping[str, str], members: Mapping[str, list[str]]) -> dict:
+    """Driveline spec of ``net`` with rigid clusters merged; initial speeds resolved."""
+    by_name = {i.name: i for i in net.inertias}
+    w0: dict[str, float] = {}
+    src: dict[str, str] = {}
+    for r, ms in members.items():
+        for m in ms:
+            v = by_name[m].w0
+            if v is None:
+                continue
+            if r in w0 and w0[r] != v:
+                raise NetworkError(f"{m}.w0", f"inconsistent initial state: {v:g} rad/s, but "
+                                   f"{src[r]} (rigidly joined) has w0 = {w0[r]:g} rad/s")
+            w0[r], src[r] = v, m
+    pending = [f for f in net.frictions if f.initial_slip is not None]
+    while pending:
+        progress = False
+        for f in list(pending):
+            ra, rb = (root[f.a] if f.a else None), root[f.b]
+            if rb in w0:
+                raise NetworkError(f"{f.name}.initial_slip", f"inertia {f.b} already has its initial "
+                                   f"speed (from {src[rb]}); give w0 or initial_slip, not both")
+            if ra is not None and ra not in w0:
+                continue
+            wa = w0[ra] if ra is not None else 0.0
+            w0[rb], src[rb] = (wa - f.initial_slip) / _ratio(f), f"{f.name}.initial_slip"
+            pending.remove(f)
+            progress = True
+        if not progress:
+            f = pending[0]
+            raise NetworkError(f"{f.name}.initial_slip", f"flange a ({f.a}) has no initial speed")
+    spec: dict[str, Any] = {"inertias": {}, "gears": {}, "planetaries": {}, "springs": {},
+                            "torques": {}, "quadratic_loads": {}}
+    for r, ms in members.items():
+        J = 0.0
+        for m in ms:
+            J += by_name[m].J
+        spec["inertias"][r] = {"J": J, "w0": w0.get(r, 0.0), "phi0": by_name[r].phi0}
+    for c in net.connections:
+        p = dict(c.params)
+        for key in ("a", "b", "at", "sun", "ring", "carrier"):
+            if key in p:
+                p[key] = root[p[key]]
+        if c.type == "rigid":
+            continue
+        if c.type in ("spring", "gear") and p["a"] == p["b"]:
+            raise NetworkError(c.name, f"connects {c.params['a']} and {c.params['b']}, which are "
+                               "rigidly joined (a rigid loop)")
+        if c.type == "torque":
+            spec["torques"][c.name] = {"at": p["at"], "torque": 0.0}
+        elif c.type == "spring":
+            spec["springs"][c.name] = {k: p[k] for k in ("a", "b", "c", "d", "phi_rel0") if k in p}
+        elif c.type == "gear":
+            spec["gears"][c.name] = p
+        elif c.type == "planetary":
+            spec["planetaries"][c.name] = p
+        elif c.type == "quadratic_load":
+            spec["quadratic_loads"][c.name] = p
+    return spec
+
+
+def _ratio(f: FrictionSpec) -> float:
+    return float(getattr(f.params, "ratio", 1.0))

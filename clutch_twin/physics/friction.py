@@ -5,16 +5,20 @@ coefficient ``mu >= 0``; the friction element applies it with the sign of the
 slip (MSL semantics).  ``mu(0)`` is the sticking coefficient that sets the
 static capacity ``peak * cgeo * mu(0) * fn``.
 
-Laws that depend on more than the slip (temperature, contact pressure) keep
-that state as attributes which the owning model updates between steps, so the
-solver's hot path only ever calls ``mu(w)``.
+Laws that depend on more than the slip (temperature) keep that state as
+attributes which the owning model updates between steps.  A law states its
+coefficient once, as an expression over the slip ``wr`` [rad/s] and the normal
+force ``fn`` [N] (:meth:`FrictionLaw.expr`, see :mod:`clutch_twin.physics.expr`):
+the driveline's code generator inlines it, :meth:`FrictionLaw.mu` evaluates it.
 """
 from __future__ import annotations
 
 import bisect
 import math
 from abc import ABC, abstractmethod
-from typing import Sequence
+from typing import Any, Sequence
+
+from .expr import compile_expr
 
 
 class FrictionError(ValueError):
@@ -27,6 +31,11 @@ class FrictionLaw(ABC):
     @abstractmethod
     def mu(self, w_rel: float) -> float:
         """Coefficient at slip speed ``w_rel`` [rad/s] (sign ignored)."""
+
+    def expr(self) -> tuple[str, dict[str, Any]]:
+        """``(source, constants)``: the coefficient as an expression of ``wr`` (slip, rad/s)
+        and ``fn`` (normal force, N).  Default: a call of :meth:`mu` (laws with state)."""
+        return "law(wr)", {"law": self.mu}
 
     @property
     def mu0(self) -> float:
@@ -44,6 +53,9 @@ class ConstantFriction(FrictionLaw):
 
     def mu(self, w_rel: float) -> float:
         return self.value
+
+    def expr(self) -> tuple[str, dict[str, Any]]:
+        return "mu_const", {"mu_const": self.value}
 
 
 class TableFriction(FrictionLaw):
@@ -95,16 +107,25 @@ class StribeckFriction(FrictionLaw):
         self.w_s = float(w_s)
         self.sigma = float(sigma)
         self._inv_ws = 1.0 / self.w_s
+        source, consts = self.expr()
+        self._mu = compile_expr(source, ("wr",), consts)
+
+    def expr(self) -> tuple[str, dict[str, Any]]:
+        consts = {"mu_slip": self.mu_slip, "dmu": self.mu_static - self.mu_slip,
+                  "inv_ws": self._inv_ws, "sigma": self.sigma}
+        if self.sigma == 1.0:
+            return "mu_slip + dmu * exp(-abs(wr) * inv_ws)", consts
+        if self.sigma == 2.0:
+            return "mu_slip + dmu * exp(-(wr * inv_ws) ** 2)", consts
+        return "mu_slip + dmu * exp(-(abs(wr) * inv_ws) ** sigma)", consts
 
     def shape(self, w_rel: float) -> float:
         """Normalised Stribeck shape ``g`` in [0, 1]: 1 at zero slip."""
-        x = abs(w_rel) * self._inv_ws
-        if self.sigma == 1.0:
-            return math.exp(-x)
-        return math.exp(-(x ** self.sigma))
+        dmu = self.mu_static - self.mu_slip
+        return (self._mu(w_rel) - self.mu_slip) / dmu if dmu else 1.0
 
     def mu(self, w_rel: float) -> float:
-        return self.mu_slip + (self.mu_static - self.mu_slip) * self.shape(w_rel)
+        return self._mu(w_rel)
 
 
 #: Temperature table of the separation study (PHYSICS 2.4b): (T [degC], mu).

@@ -71,6 +71,9 @@ class TorqueSpeedSensorParams:
                                      min=0.0)
     speed_resolution: float = param(0.01, "rad/s", "speed quantization step (0: none) [ASSUMED]",
                                     min=0.0)
+    input_at: str = param("input_shaft", "-", "network inertia the input sensor measures (its speed "
+                          "and its truth joint's effort)")
+    output_at: str = param("output_shaft", "-", "network inertia the output sensor measures")
 
     def check(self) -> None:
         """Cross-field rule: a non-empty speed range."""
