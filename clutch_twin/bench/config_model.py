@@ -119,7 +119,7 @@ def bench_config(pf: ParamsFile) -> BenchConfig:
         plant.substeps(common.device_period)
     except ParamError as exc:
         raise ConfigError(path, "/**.device_period", exc.reason) from None
-    check_bindings(network, file=path, devices=BENCH_DEVICES, clamp=packs)
+    check_bindings(network, file=path, devices=bench_devices(pf), clamp=packs)
     def section(node: str, cls: type) -> Any:
         return build(cls, pf.nodes.get(node, {}), file=path, prefix=node)
 
@@ -141,8 +141,16 @@ def bench_config(pf: ParamsFile) -> BenchConfig:
     return cfg
 
 
-#: the in-process bench's scalar device outputs -> the device producing it
+#: device nodes and the plant input channel each produces (clamp forces: per element, /**.packs)
+DEVICE_CHANNELS = {"drive_motor": "motor_torque", "powder_brake": "brake_torque",
+                   "load_motor": "load_torque"}
+#: the shipped wet bench's devices
 BENCH_DEVICES = {"motor_torque": "drive_motor", "brake_torque": "powder_brake"}
+
+
+def bench_devices(pf: ParamsFile) -> dict[str, str]:
+    """Channel -> device node for every device with a section in the params file."""
+    return {ch: node for node, ch in DEVICE_CHANNELS.items() if node in pf.nodes}
 
 
 def is_network_form(own: Mapping[str, Any]) -> bool:

@@ -1,13 +1,13 @@
-"""The params file's network section (``clutch_plant.network.*``) -> NetworkSpec.
+"""The params file's driveline network (elements in ``clutch_plant``) -> NetworkSpec.
 
-Form (nested mappings keyed by element name, which rcl parses; order = declaration)::
+Form (nested mappings keyed by element name, which rcl parses; order = declaration),
+beside the plant's scalar parameters in ``clutch_plant``'s ``ros__parameters``::
 
-    network:
-      motor:       {type: inertia, J: 0.3, w0: 230.383}
-      input_shaft: {type: inertia, J: 0.2, torque: coupling}
-      coupling:    {type: rigid, a: motor, b: input_shaft}
-      drive:       {type: torque, at: motor, input: motor_torque}
-      k1:          {type: wet_pack, a: input_shaft, b: output_shaft, ratio: 2.0, ...}
+    motor:       {type: inertia, J: 0.3, w0: 230.383}
+    input_shaft: {type: inertia, J: 0.2, torque: coupling}
+    coupling:    {type: rigid, a: motor, b: input_shaft}
+    drive:       {type: torque, at: motor, input: motor_torque}
+    k1:          {type: wet_pack, a: input_shaft, b: output_shaft, ratio: 2.0, ...}
 
 Element types: ``inertia`` (J > 0 [kg·m²], w0 [rad/s], phi0 [rad], torque: the
 coupling/spring whose torque is its joint's effort), ``rigid`` (a, b), ``spring``
@@ -73,7 +73,7 @@ def _number(file: str, key: str, value: Any, positive: bool = False, nonzero: bo
     return v
 
 
-def parse_network(values: Mapping[str, Any], *, file: str, prefix: str = "clutch_plant.network") -> NetworkSpec:
+def parse_network(values: Mapping[str, Any], *, file: str, prefix: str = "clutch_plant") -> NetworkSpec:
     """Check the network section (flat ``NAME.KEY`` values, relative to ``prefix``)."""
     groups = group_elements(values, file, prefix)
     if not groups:
@@ -174,15 +174,19 @@ def parse_network(values: Mapping[str, Any], *, file: str, prefix: str = "clutch
     return spec
 
 
-def check_bindings(spec: NetworkSpec, *, file: str, devices: Mapping[str, str], clamp: Sequence[str],
-                   clamp_key: str = "/**.packs", prefix: str = "clutch_plant.network") -> None:
+def check_bindings(spec: NetworkSpec, *, file: str, devices: Mapping[str, str] | None, clamp: Sequence[str],
+                   clamp_key: str = "/**.packs", prefix: str = "clutch_plant") -> None:
     """Every device input bound to an element, every element input fed by a device.
 
     ``devices``: scalar channels the bench's devices produce -> device name
     (e.g. ``{"motor_torque": "drive_motor", "brake_torque": "powder_brake"}``);
-    ``clamp``: friction elements that have a clamp-force actuator (the valve packs).
+    ``clamp``: friction elements that have a clamp-force actuator (``/**.packs``).
+    ``devices=None``: the devices are not known (a DDS node sees only its own section):
+    only the clamp forces are checked.
     """
     bound = spec.bindings()
+    if devices is None:
+        devices = {ch: "a device" for ch in bound if ch != "clamp_force"}
     for ch, device in devices.items():
         names = bound.get(ch, [])
         if not names:

@@ -37,7 +37,7 @@ from clutch_twin.nodes.common import (
 from clutch_twin.nodes.wiring import (
     BENCH_INFO, BRAKE_TORQUE, CLAMP_FORCE, INFO_QOS, LATEST_QOS, MOTOR_TORQUE, TRUTH_JOINTS,
     BenchNode, JointField, JointStateDecoder, PeriodSchedule, bench_info_status, truth_temperature)
-from clutch_twin.bench.config_model import BENCH_DEVICES, CommonParams, plant_config
+from clutch_twin.bench.config_model import CommonParams, plant_config
 from clutch_twin.bench.network import check_bindings
 from clutch_twin.bench.safety import plant_interlock
 from clutch_twin.config import ConfigError
@@ -59,7 +59,7 @@ class ClutchPlant(BenchNode):
         try:
             self.params, self.network, self.pack_params, _ = plant_config(
                 own, self.packs, file=f"{self.get_name()} parameters")
-            check_bindings(self.network, file=f"{self.get_name()} parameters", devices=BENCH_DEVICES,
+            check_bindings(self.network, file=f"{self.get_name()} parameters", devices=None,
                            clamp=self.packs)
         except ConfigError as exc:
             raise NodeParamError(exc.key.removeprefix("clutch_plant."), exc.reason) from None

@@ -114,6 +114,10 @@ class FrictionElement:
     # ------------------------------------------------------------ derived
     def _collect_constants(self) -> dict[str, Any]:
         consts = dict(self.constants())
+        reserved = set().union(*SYMBOLS.values()) | {"mu0"}
+        if reserved & set(consts):
+            raise TypeError(f"{type(self).__name__}: constants {sorted(reserved & set(consts))} "
+                            "use symbol names")
         if self.MU is None:
             if self._law is None:
                 raise TypeError(f"{type(self).__name__}: give MU or a law()")
