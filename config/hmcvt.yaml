@@ -66,6 +66,12 @@
 /**/clutch_plant:
   ros__parameters:
     physics_step: 1.0e-4           # s
+    # The study's "initial speed of k1 1000 r/min" is the state at the engagement command: the
+    # output side is speed-held at its initial speed (input 2200 r/min minus 1000 r/min slip,
+    # over the k1 ratio) until k1 first carries a clamp force, so open-pack drag cannot spin it
+    # up during the 3 s coast [ASSUMED: the rest of the transmission holds the output speed].
+    hold: [output_shaft]
+    hold_release: k1
     # The driveline network (README "The bench as a driveline network"): one mapping per
     # element, keyed by its name, with a type:.  truth/joint_states: one joint per inertia,
     # then one per clutch, in this order.

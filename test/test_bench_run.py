@@ -86,7 +86,9 @@ def test_friction_work_equals_heat_into_plates_plus_heat_to_oil():
 
 
 def test_ratio_weighted_angular_momentum_is_conserved_without_motor_and_brake_torque():
-    cfg = load_bench_config(HMCVT, ["drive_motor.motor_type=electric", "clutch_plant.k2.drag_coefficient=0.0"])
+    # no speed hold of the output before k1 engages: it would be an external torque
+    cfg = load_bench_config(HMCVT, ["drive_motor.motor_type=electric", "clutch_plant.k2.drag_coefficient=0.0",
+                                    'clutch_plant.hold=[""]'])
     dev = BenchDevices(cfg)
     r1 = cfg.pack["k1"].ratio
     j_in, j_out = inertia(cfg, "motor", "input_shaft"), inertia(cfg, "output_shaft", "brake")

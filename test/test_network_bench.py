@@ -23,7 +23,7 @@ from make_plant_truth import truth_of  # noqa: E402
 # 5d48cbe, test/fixtures/make_plant_truth.py, truth topics every 25 ms plus the exact run
 # summaries), not a run from git history: CI need not have the history.
 FIXTURE = json.loads((ROOT / "test" / "fixtures" / "plant_truth_5d48cbe.json").read_text())
-HMCVT_AS_BEFORE: list[str] = []      # overrides that restore the old plant's initial state
+HMCVT_AS_BEFORE = ['clutch_plant.hold=[""]']   # the old plant let the output coast before the command
 
 
 def _close(old: float, new: float, scale: float) -> bool:
@@ -86,3 +86,33 @@ def test_rcl_parses_the_network_section_and_the_dds_plant_builds_the_same_networ
     assert [(f.name, f.params, f.a, f.b, f.input) for f in net.frictions] == \
         [(f.name, f.params, f.a, f.b, f.input) for f in cfg.network.frictions]
     assert names == BenchDevices(cfg).truth.names and period == cfg.common.device_period
+
+
+def _slip_at(config: Path, program: str, t_command: float, overrides=()) -> tuple[float, object]:
+    """Slip of k1 [r/min] at ``t_command`` [s] and the run summary of ``program``."""
+    from clutch_twin.bench.runner import run_program
+    from clutch_twin.programs.schema import load_program
+
+    cfg = load_bench_config(config, list(overrides))
+    dev = BenchDevices(cfg)
+    seen = {}
+    step = dev.step
+
+    def recording_step(cmd):
+        step(cmd)
+        if abs(dev.t - t_command) < 1e-9:
+            seen["slip"] = dev.truth.velocity[dev.truth.names.index("k1")] * 30.0 / math.pi
+    dev.step = recording_step
+    result = run_program(cfg, load_program(CFG / "programs" / program, cfg.packs), None, devices=dev)
+    return seen["slip"], result
+
+
+def test_hmcvt_slip_of_k1_is_the_studys_1000_rpm_at_the_engagement_command():
+    slip, result = _slip_at(CFG / "hmcvt.yaml", "engage.yaml", 3.0)    # engage.yaml: valve on at 3 s
+    assert slip == pytest.approx(1000.0, rel=1e-3)
+    assert result.packs["k1"].peak_torque == pytest.approx(1352.0, rel=0.03)
+
+
+def test_without_the_hold_open_pack_drag_spins_the_output_up_during_the_coast():
+    slip, _ = _slip_at(CFG / "hmcvt.yaml", "engage.yaml", 3.0, HMCVT_AS_BEFORE)
+    assert slip == pytest.approx(923.0, abs=1.0)        # the old plant's state at the command

@@ -120,6 +120,7 @@ def bench_config(pf: ParamsFile) -> BenchConfig:
     except ParamError as exc:
         raise ConfigError(path, "/**.device_period", exc.reason) from None
     check_bindings(network, file=path, devices=bench_devices(pf), clamp=packs)
+    check_hold(plant, network, packs, file=path)
     def section(node: str, cls: type) -> Any:
         return build(cls, pf.nodes.get(node, {}), file=path, prefix=node)
 
@@ -156,6 +157,19 @@ def bench_devices(pf: ParamsFile) -> dict[str, str]:
 def is_network_form(own: Mapping[str, Any]) -> bool:
     """True if ``clutch_plant``'s parameters describe the network (some ``NAME.type``)."""
     return any(k.count(".") == 1 and k.endswith(".type") for k in own)
+
+
+def check_hold(plant: PlantParams, network: NetworkSpec, clamp: Sequence[str], *, file: str,
+               prefix: str = "clutch_plant") -> None:
+    """``hold`` names inertias, ``hold_release`` a clamp-force element."""
+    held = [h for h in plant.hold if h]
+    for h in held:
+        if network.inertia(h) is None:
+            raise ConfigError(file, f"{prefix}.hold", f"unknown inertia {h!r} "
+                              f"(inertias: {', '.join(i.name for i in network.inertias)})")
+    if held and plant.hold_release not in clamp:
+        raise ConfigError(file, f"{prefix}.hold_release", f"must name a clamp-force element "
+                          f"({', '.join(clamp)}), got {plant.hold_release!r}")
 
 
 def plant_config(own: Mapping[str, Any], packs: Sequence[str], *, file: str, prefix: str = "clutch_plant"

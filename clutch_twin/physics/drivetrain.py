@@ -41,6 +41,10 @@ class PlantParams:
 
     physics_step: float = param(1e-4, "s", "driveline integration step (<= 0.1 ms)",
                                 min=1e-6, max=1e-4)
+    hold: list[str] = param([""], "-", "inertias whose speed is held at its initial value (the bench's "
+                            "load side speed-controlled) until hold_release first carries a clamp "
+                            "force ([''] = none)")
+    hold_release: str = param("", "-", "friction element whose first clamp force > 0 ends the hold")
     interlock_temperature: float = param(350.0, "degC", "plate over-temperature interlock: above it "
                                          "the bench goes to its safe state (IR sensor top: 380 degC)")
     interlock_speed: float = param(550.0, "rad/s", "over-speed interlock on every inertia (5250 r/min)",
@@ -156,6 +160,14 @@ class Drivetrain:
         self.brake_torque = 0.0
         self.inputs: dict[str, float] = {ch: 0.0 for ch in self._slots}
         self.normal_force = {k: 0.0 for k in self.names}
+        held = [h for h in plant.hold if h]
+        for h in held:
+            if h not in self._node_of:
+                raise NetworkError("hold", f"unknown inertia {h!r} (inertias: {', '.join(self._node_of)})")
+        if held and plant.hold_release not in self.names:
+            raise NetworkError("hold_release", f"{plant.hold_release!r} is not a clamp-force element "
+                               f"(elements: {', '.join(self.names)})")
+        self._held = {self._node_of[h]: dl.w[self._node_of[h]] for h in held}
         self._work_prev = {k: 0.0 for k in self.elements}
         self.friction_power = {k: 0.0 for k in self.elements}   # mean over the last period, W
 
@@ -222,7 +234,12 @@ class Drivetrain:
             nf[k] = fn
             u[slot] = fn
         dl.commit_inputs()
+        if self._held and nf[self.params.hold_release] > 0.0:
+            self._held = {}
         dl.step(self.substeps)
+        if self._held:
+            for n, w in self._held.items():
+                dl.w[n] = w
         period = self.device_period
         work = dl.work
         prev = self._work_prev
