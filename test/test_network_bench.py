@@ -63,11 +63,12 @@ def test_truth_names_one_joint_per_inertia_then_one_per_clutch_in_declared_order
     assert dev.truth.names == joints
 
 
-def test_rcl_parses_the_network_section_and_the_dds_plant_builds_the_same_network(ros_domain):
+@pytest.mark.parametrize("config", ["hmcvt.yaml", "single_clutch.yaml", "separation_bench.yaml"])
+def test_rcl_parses_the_network_section_and_the_dds_plant_builds_the_same_network(ros_domain, config):
     from rosutil import ros_context
     from clutch_twin.nodes.clutch_plant import create_node
 
-    path = CFG / "hmcvt.yaml"
+    path = CFG / config
     cfg = load_bench_config(path)
     flat = load_params_file(path).get("clutch_plant")
     with ros_context(ros_domain) as context:
@@ -116,3 +117,23 @@ def test_hmcvt_slip_of_k1_is_the_studys_1000_rpm_at_the_engagement_command():
 def test_without_the_hold_open_pack_drag_spins_the_output_up_during_the_coast():
     slip, _ = _slip_at(CFG / "hmcvt.yaml", "engage.yaml", 3.0, HMCVT_AS_BEFORE)
     assert slip == pytest.approx(923.0, abs=1.0)        # the old plant's state at the command
+
+
+def test_separation_bench_coupling_carries_the_pack_torque_through_its_twist(tmp_path):
+    from clutch_twin.bag.reader import joint, read_topics
+    from clutch_twin.bench.runner import run_program
+    from clutch_twin.programs.schema import load_program
+
+    cfg = load_bench_config(CFG / "separation_bench.yaml")
+    coupling = next(c for c in cfg.network.connections if c.name == "input_coupling")
+    result = run_program(cfg, load_program(CFG / "programs" / "separation.yaml", cfg.packs), tmp_path / "bag")
+    assert result.status == "done"
+    td = read_topics(tmp_path / "bag", ["truth/joint_states"])["truth/joint_states"]
+    k1 = np.abs(joint(td, "k1", "effort"))
+    i = int(np.argmax(k1))                              # slipping at the peak (no lock-up here)
+    shaft = joint(td, "input_shaft", "effort")[i]       # torque through the flexible coupling
+    twist = joint(td, "motor", "position")[i] - joint(td, "input_shaft", "position")[i]
+    rate = joint(td, "motor", "velocity")[i] - joint(td, "input_shaft", "velocity")[i]
+    assert shaft == pytest.approx(coupling.params["c"] * twist + coupling.params["d"] * rate, rel=1e-9)
+    assert shaft == pytest.approx(k1[i], rel=0.05)      # the drive side passes the pack torque on
+    assert k1[i] == pytest.approx(result.packs["k1"].peak_torque, rel=1e-12)
