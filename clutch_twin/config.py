@@ -22,8 +22,10 @@ first, so a ``/**`` section that would override an earlier node section is an
 error).  Nested mappings flatten to dotted names as
 ROS 2 does.  Values must be ROS parameter types: bool, int, float, str, or a
 non-empty homogeneous list of one of those (rcl rejects ``[1, 2.5]``; it reads
-``~`` as a string and an empty list as unset, so null and ``[]`` are errors).  Scalars follow the rcl parser, so
-``3e6`` is the float 3e6 (plain PyYAML would read it as a string).  Duplicate
+an empty list as unset, so an empty value and ``[]`` are errors).  Plain scalars are typed
+exactly as the rcl parser types them (:func:`rcl_scalar`): ``3e6`` is the float 3e6, while
+``1_000``, ``1:30``, ``0b101`` and ``~`` are strings (YAML 1.1 / PyYAML would read numbers
+or null).  Duplicate
 keys are errors (PyYAML would silently keep the last one).
 
 Every problem raises :class:`ConfigError` naming the file, the key and the
@@ -35,6 +37,7 @@ from __future__ import annotations
 import builtins
 import dataclasses
 import difflib
+import math
 import re
 import sys
 import types
@@ -109,6 +112,9 @@ class _Loader(yaml.SafeLoader):
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
         seen: dict[Any, int] = {}
         for key_node, _ in node.value:
+            if isinstance(key_node, yaml.ScalarNode) and key_node.tag == _RCL_TAG:
+                key_node.tag = "tag:yaml.org,2002:str"      # rcl: parameter names are strings
+        for key_node, _ in node.value:
             if not isinstance(key_node, yaml.ScalarNode) or key_node.tag == "tag:yaml.org,2002:merge":
                 continue
             key = self.construct_object(key_node)
@@ -121,22 +127,103 @@ class _Loader(yaml.SafeLoader):
         return super().construct_mapping(node, deep=deep)
 
 
-# YAML 1.1 (PyYAML) floats need a dot and a signed exponent; rcl and YAML 1.2
-# also read 3e6, 1.5e6 and 2E-3 as floats.
-_EXP_FLOAT = re.compile(r"^[-+]?(?:[0-9]+(?:\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+$")
-_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _EXP_FLOAT, list("-+0123456789."))
+# Plain (unquoted) scalars are typed as rcl_yaml_param_parser types them (checked on
+# Jazzy), not as YAML 1.1 (PyYAML) does: bool from y/Y/yes/.../on/off only; int when C
+# strtol(value, 0) consumes all of it without overflow (decimal, 0x hex, 0 octal; no '_',
+# no 0b, no 1:30); else double when strtod consumes it all without a range error (3e6, .5,
+# inf, nan, hex floats, .inf/.nan); everything else -- 1_000, 1:30, 0b101, 2026-01-01,
+# ~, null -- is a string.  An empty value stays null (an error: no ROS type).
+_RCL_TRUE = frozenset("Y y yes Yes YES true True TRUE on On ON".split())
+_RCL_FALSE = frozenset("N n no No NO false False FALSE off Off OFF".split())
+_STRTOL = re.compile(r"^\s*[-+]?(?:0[xX][0-9a-fA-F]+|0[0-7]*|[1-9][0-9]*)$")
+_STRTOD = re.compile(r"^\s*[-+]?(?:(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][-+]?[0-9]+)?"
+                     r"|0[xX](?:[0-9a-fA-F]+\.?[0-9a-fA-F]*|\.[0-9a-fA-F]+)(?:[pP][-+]?[0-9]+)?"
+                     r"|(?i:inf|infinity|nan))$")
+_YAML_SPECIAL = {".nan": math.nan, ".NaN": math.nan, ".NAN": math.nan, ".inf": math.inf,
+                 ".Inf": math.inf, ".INF": math.inf, "-.inf": -math.inf, "-.Inf": -math.inf,
+                 "-.INF": -math.inf}
+_INT64 = 2 ** 63
+
+
+def rcl_scalar(text: str) -> Any:
+    """The value rcl gives the plain (unquoted) YAML scalar ``text``."""
+    if text in _RCL_TRUE:
+        return True
+    if text in _RCL_FALSE:
+        return False
+    if _STRTOL.match(text):
+        t = text.strip()
+        sign = -1 if t.startswith("-") else 1
+        digits = t.lstrip("+-")
+        if digits[:2] in ("0x", "0X"):
+            v = int(digits[2:], 16)
+        elif len(digits) > 1 and digits.startswith("0"):
+            v = int(digits[1:], 8)
+        else:
+            v = int(digits)
+        v *= sign
+        if -_INT64 <= v < _INT64:
+            return v
+    if text in _YAML_SPECIAL:
+        return _YAML_SPECIAL[text]
+    if _STRTOD.match(text):
+        t = text.strip()
+        body = t.lstrip("+-")
+        if body[:2] in ("0x", "0X"):
+            v = float.fromhex(t)
+        else:
+            v = float(t)
+        finite_text = body.lower() not in ("inf", "infinity", "nan")
+        mantissa = re.split(r"[eEpP]", body)[0]
+        if finite_text and (math.isinf(v) or (v == 0.0 and mantissa.strip("0.xX") != "")):
+            return text                  # strtod range error: rcl keeps the string
+        return v
+    return text
+
+
+class _Loader(yaml.SafeLoader):
+    """Safe loader typing plain scalars as rcl does and rejecting duplicate keys."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
+        seen: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            if not isinstance(key_node, yaml.ScalarNode) or key_node.tag == "tag:yaml.org,2002:merge":
+                continue
+            key = self.construct_object(key_node)
+            line = key_node.start_mark.line + 1
+            if key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {key!r} (first at line {seen[key]})",
+                    key_node.start_mark)
+            seen[key] = line
+        return super().construct_mapping(node, deep=deep)
+
+
+_RCL_TAG = "tag:clutch-twin,2026:rcl-plain"
+_Loader.yaml_implicit_resolvers = {}
+_Loader.add_implicit_resolver("tag:yaml.org,2002:null", re.compile(r"^$"), [""])
+_Loader.add_implicit_resolver(_RCL_TAG, re.compile(r"^.+$", re.S), None)
+_Loader.add_constructor(_RCL_TAG, lambda loader, node: rcl_scalar(loader.construct_scalar(node)))
+
+
+def _rcl_reads_as_non_string(text: str) -> bool:
+    return not isinstance(rcl_scalar(text), str) or text == ""
 
 
 class _Dumper(yaml.SafeDumper):
-    """Safe dumper: quotes strings :class:`_Loader` would read as floats, lists in flow style."""
+    """Safe dumper: quotes strings rcl would read as another type, lists in flow style."""
 
     def represent_list(self, data: list) -> yaml.SequenceNode:
         return self.represent_sequence("tag:yaml.org,2002:seq", data, flow_style=True)
 
+    def represent_str(self, data: str) -> yaml.ScalarNode:
+        if _rcl_reads_as_non_string(data):
+            return self.represent_scalar("tag:yaml.org,2002:str", data, style="'")
+        return super().represent_str(data)
+
 
 _Dumper.add_representer(list, _Dumper.represent_list)
-
-_Dumper.add_implicit_resolver("tag:yaml.org,2002:float", _EXP_FLOAT, list("-+0123456789."))
+_Dumper.add_representer(str, _Dumper.represent_str)
 
 
 def _mark_key(exc: yaml.YAMLError) -> str:

@@ -139,7 +139,9 @@ def test_empty_ros_parameters_mapping_is_allowed(write) -> None:
     ("drive_motor:\n  ros__parameters: {a: [1, 2.5]}\n", r"drive_motor\.a", "mixed list of float and int"),
     ("drive_motor:\n  ros__parameters: {a: [x, 1]}\n", r"drive_motor\.a", "mixed list of int and str"),
     ("drive_motor:\n  ros__parameters: {a: [[1, 2]]}\n", r"drive_motor\.a", "list element 0 is list"),
-    ("drive_motor:\n  ros__parameters: {a: 2024-01-01}\n", r"drive_motor\.a", "date is not a ROS parameter type"),
+    # (2024-01-01 is a string for rcl, so it is one here too: test_params_rcl.py)
+    ("drive_motor:\n  ros__parameters: {a: !!timestamp 2024-01-01}\n", r"drive_motor\.a",
+     "date is not a ROS parameter type"),
     ("drive_motor:\n  ros__parameters: {a: {}}\n", r"drive_motor\.a", "empty mapping"),
     ("drive_motor:\n  ros__parameters: {k-1: 1}\n", r"drive_motor\.k-1", "invalid parameter name"),
     ("drive_motor:\n  ros__parameters: {1: 1}\n", r"drive_motor\.1", "parameter names must be strings"),
