@@ -137,3 +137,71 @@ def test_separation_bench_coupling_carries_the_pack_torque_through_its_twist(tmp
     assert shaft == pytest.approx(coupling.params["c"] * twist + coupling.params["d"] * rate, rel=1e-9)
     assert shaft == pytest.approx(k1[i], rel=0.05)      # the drive side passes the pack torque on
     assert k1[i] == pytest.approx(result.packs["k1"].peak_torque, rel=1e-12)
+
+
+# ------------------------------------------------------------------ bad input
+def _edit_hmcvt(tmp_path, edit):
+    import yaml
+    data = yaml.safe_load((CFG / "hmcvt.yaml").read_text())
+    edit(data)
+    path = tmp_path / "bench.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def _plant(data):
+    return data["/**/clutch_plant"]["ros__parameters"]
+
+
+def _drop(name):
+    return lambda d: _plant(d).pop(name)
+
+
+def _put(name, key, value):
+    return lambda d: _plant(d)[name].__setitem__(key, value)
+
+
+def _add(name, element):
+    return lambda d: _plant(d).__setitem__(name, element)
+
+
+def _gears(*gears):
+    def edit(d):
+        for i, (a, b, r) in enumerate(gears):
+            _plant(d)[f"g{i}"] = {"type": "gear", "a": a, "b": b, "ratio": r}
+    return edit
+
+
+@pytest.mark.parametrize("edit, key, reason", [
+    (_put("k2", "type", "wet_pak"), "clutch_plant.k2.type", "unknown element type 'wet_pak'"),
+    (_put("k1", "b", "output"), "clutch_plant.k1.b", "unknown inertia 'output'"),
+    (_add("spin", {"type": "torque", "at": "drum", "input": "load_torque"}), "clutch_plant.spin.at",
+     "unknown inertia 'drum'"),
+    (_drop("engine"), "clutch_plant", "the drive_motor input 'motor_torque' is bound to no element"),
+    (_drop("k2"), "/**.packs", "the clamp force of 'k2' is bound to no element"),
+    (_add("spin", {"type": "torque", "at": "brake", "input": "load_torque"}), "clutch_plant.spin.input",
+     "no device of this bench produces 'load_torque'"),
+    (lambda d: d["/**/torque_speed_sensor"]["ros__parameters"].__setitem__("output_at", "shaft9"),
+     "torque_speed_sensor.output_at", "no inertia 'shaft9' in the network"),
+    (_add("loop", {"type": "rigid", "a": "input_shaft", "b": "motor"}), "clutch_plant.loop", "rigid loop"),
+    (_gears(("input_shaft", "output_shaft", 2.0), ("input_shaft", "output_shaft", 2.0)), "clutch_plant",
+     "redundant rigid constraints (a rigid loop) among gear g0, gear g1"),
+    (_gears(("motor", "input_shaft", 1.0)), "clutch_plant.g0", "rigidly joined (a rigid loop)"),
+    (_put("brake", "J", 0.0), "clutch_plant.brake.J", "must be > 0"),
+    (_put("motor", "J", -0.3), "clutch_plant.motor.J", "must be > 0"),
+    (_put("input_shaft", "w0", 100.0), "clutch_plant.input_shaft.w0", "inconsistent initial state"),
+    (_put("k1", "mu_statik", 0.1), "clutch_plant.k1.mu_statik", "unknown parameter"),
+    (_put("engine", "input", "motor_torq"), "clutch_plant.engine.input", "unknown input channel"),
+])
+def test_bad_network_exits_2_with_one_line_naming_file_key_reason(tmp_path, capsys, edit, key, reason):
+    from clutch_twin.cli import main
+
+    path = _edit_hmcvt(tmp_path, edit)
+    out = tmp_path / "out"
+    code = main(["run", "--config", str(path), "--program", str(CFG / "programs" / "engage.yaml"),
+                 "--out", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2
+    assert len(err.splitlines()) == 1, err
+    assert f"{path}: {key}: " in err and reason in err, err
+    assert not out.exists()

@@ -121,6 +121,7 @@ def bench_config(pf: ParamsFile) -> BenchConfig:
         raise ConfigError(path, "/**.device_period", exc.reason) from None
     check_bindings(network, file=path, devices=bench_devices(pf), clamp=packs)
     check_hold(plant, network, packs, file=path)
+    check_plant(plant, network, common.device_period, file=path)
     def section(node: str, cls: type) -> Any:
         return build(cls, pf.nodes.get(node, {}), file=path, prefix=node)
 
@@ -157,6 +158,18 @@ def bench_devices(pf: ParamsFile) -> dict[str, str]:
 def is_network_form(own: Mapping[str, Any]) -> bool:
     """True if ``clutch_plant``'s parameters describe the network (some ``NAME.type``)."""
     return any(k.count(".") == 1 and k.endswith(".type") for k in own)
+
+
+def check_plant(plant: PlantParams, network: NetworkSpec, period: float, *, file: str,
+                prefix: str = "clutch_plant") -> None:
+    """Build the plant once: a rigid loop of gears, an inconsistent initial state or a
+    connection inside a rigid group is a ConfigError naming the element."""
+    from ..physics.drivetrain import Drivetrain
+    try:
+        Drivetrain(plant, network, period)
+    except NetworkError as exc:
+        key = prefix if exc.key == "network" else f"{prefix}.{exc.key}"
+        raise ConfigError(file, key, exc.reason) from None
 
 
 def check_hold(plant: PlantParams, network: NetworkSpec, clamp: Sequence[str], *, file: str,
