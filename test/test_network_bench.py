@@ -205,3 +205,27 @@ def test_bad_network_exits_2_with_one_line_naming_file_key_reason(tmp_path, caps
     assert len(err.splitlines()) == 1, err
     assert f"{path}: {key}: " in err and reason in err, err
     assert not out.exists()
+
+
+def test_describe_prints_every_element_its_connections_inputs_and_the_sensor_placement(capsys):
+    from clutch_twin.cli import main
+
+    assert main(["describe", "--config", str(CFG / "separation_bench.yaml")]) == 0
+    out = capsys.readouterr().out
+    rows = {line.split()[0]: line for line in out.splitlines() if line and not line.startswith(" ")}
+    assert "spring" in rows["input_coupling"] and "motor -> input_shaft" in rows["input_coupling"]
+    assert "c=20000" in rows["input_coupling"]
+    assert "clamp_force <- solenoid_valve k1" in rows["k1"] and "wet_pack" in rows["k1"]
+    assert "brake_torque <- powder_brake" in rows["load"] and "ground -> brake" in rows["load"]
+    assert "motor_torque <- drive_motor" in rows["drive"]
+    assert "rigid group output_shaft+brake" in rows["output_shaft"]
+    assert "truth/joint_states: motor, input_shaft, output_shaft, brake, k1" in out
+    assert "sensors/torque_speed/input: speed of input_shaft, torque = torque of input_coupling" in out
+
+
+def test_describe_of_a_bad_network_exits_2(tmp_path, capsys):
+    from clutch_twin.cli import main
+
+    path = _edit_hmcvt(tmp_path, _put("k1", "a", "nowhere"))
+    assert main(["describe", "--config", str(path)]) == 2
+    assert "clutch_plant.k1.a: unknown inertia 'nowhere'" in capsys.readouterr().err
