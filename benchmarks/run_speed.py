@@ -2,7 +2,10 @@
 
 1. RTF (simulated seconds per wall second) of config/programs/engage.yaml and
    hm1_to_hm2.yaml on config/hmcvt.yaml, writing the full bag (every DESIGN §3
-   topic at its rate), best of 3.  Goal (issue 3): RTF >= 20.
+   topic at its rate), best of 3.  Goal (issue 3): RTF >= 20.  Printed next to the
+   figures of the hard-wired two-node plant before the network form (issue 8), and,
+   with ``--old-tree DIR`` (e.g. ``git archive 5d48cbe | tar -x -C DIR``), the old
+   plant measured now, on the same machine under the same load.
 2. The same engagement (engage.yaml timeline: valve k1 on at 3 s, run until 2 s
    after lock-up) with the same device models (hydraulics, diesel, brake) at
    the same 1 ms device period, but the 2-DoF driveline integrated by
@@ -34,10 +37,42 @@ from clutch_twin.physics.motor import DriveMotor  # noqa: E402
 from clutch_twin.programs.schema import load_program  # noqa: E402
 
 CONFIG = ROOT / "config" / "hmcvt.yaml"
+#: RTF with the full bag before the network form (commit 5d48cbe, quiet machine, issue 3/8)
+OLD_RTF = {"engage.yaml": 22.3, "hm1_to_hm2.yaml": 20.7}
+#: the old plant's initial state (no speed hold of the output before k1 engages)
+AS_BEFORE = ['clutch_plant.hold=[""]']
+
+_OLD_SNIPPET = """
+import math, sys, tempfile, time
+from pathlib import Path
+from clutch_twin.bench.config_model import load_bench_config
+from clutch_twin.bench.runner import run_program
+from clutch_twin.programs.schema import load_program
+root = Path(sys.argv[1])
+cfg = load_bench_config(root / "config" / "hmcvt.yaml")
+prog = load_program(root / "config" / "programs" / sys.argv[2], cfg.packs)
+best = math.inf
+for _ in range(3):
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        res = run_program(cfg, prog, Path(tmp) / "bag")
+        best = min(best, time.perf_counter() - t0)
+print(res.duration / best)
+"""
 
 
-def rtf(program: str, record: bool) -> tuple[float, float, object]:
-    cfg = load_bench_config(CONFIG)
+def old_rtf(tree: Path, program: str) -> float:
+    """RTF with the full bag of the old tree at ``tree`` (run in its own interpreter)."""
+    import os
+    import subprocess
+    env = dict(os.environ, PYTHONPATH=str(tree), PYTHONDONTWRITEBYTECODE="1")
+    out = subprocess.run([sys.executable, "-c", _OLD_SNIPPET, str(tree), program], env=env,
+                         capture_output=True, text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def rtf(program: str, record: bool, overrides: list[str] | None = None) -> tuple[float, float, object]:
+    cfg = load_bench_config(CONFIG, overrides or [])
     prog = load_program(ROOT / "config" / "programs" / program, cfg.packs)
     best, result = math.inf, None
     for _ in range(3):
@@ -50,14 +85,15 @@ def rtf(program: str, record: bool) -> tuple[float, float, object]:
 
 def ivp_engagement(rtol: float) -> tuple[float, float, float]:
     """(peak friction torque [N·m], simulated [s], wall [s]) of engage.yaml with solve_ivp."""
-    cfg = load_bench_config(CONFIG)
-    p, pk = cfg.plant, cfg.pack["k1"]
-    j1, j2 = p.motor_inertia + p.input_inertia, p.output_inertia + p.brake_inertia
+    cfg = load_bench_config(CONFIG, AS_BEFORE)
+    net, pk = cfg.network, cfg.pack["k1"]
+    j1 = net.inertia("motor").J + net.inertia("input_shaft").J
+    j2 = net.inertia("output_shaft").J + net.inertia("brake").J
     rb, cgeo, law, drag = pk.ratio, pk.cgeo, pk.make_law(), pk.drag_coefficient
     pk2 = cfg.pack["k2"]
     valve, motor, brake = ClutchHydraulics(cfg.hydraulics["k1"]), DriveMotor(cfg.motor), PowderBrake(cfg.brake)
-    w_in = p.initial_input_speed
-    y = [w_in, (w_in - p.initial_slip) / rb]
+    w_in = net.inertia("motor").w0
+    y = [w_in, (w_in - net.friction("k1").initial_slip) / rb]
     dt, t, locked, t_lock, peak = 1e-3, 0.0, False, None, 0.0
     t0 = time.perf_counter()
     while t_lock is None or t < t_lock + 2.0 - 1e-9:
@@ -109,15 +145,23 @@ def ivp_engagement(rtol: float) -> tuple[float, float, float]:
 
 
 def main() -> None:
-    print(f"machine: {platform.node()} {platform.machine()}, python {platform.python_version()}; "
-          f"best of 3 runs")
+    import argparse
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--old-tree", type=Path, help="source tree of the pre-network plant to measure now")
+    args = ap.parse_args()
+    print(f"machine: {platform.node()} {platform.machine()}, python {platform.python_version()}, "
+          f"load average {' '.join(f'{x:.1f}' for x in __import__('os').getloadavg())}; best of 3 runs")
     for program in ("engage.yaml", "hm1_to_hm2.yaml"):
         r, wall, res = rtf(program, record=True)
-        print(f"{program:<16} with recording: {res.duration:.3f} s simulated in {wall:.3f} s wall, "
-              f"RTF {r:.1f} (goal >= 20), {res.messages} messages")
+        print(f"{program:<16} network form, full bag: {res.duration:.3f} s simulated in {wall:.3f} s wall, "
+              f"RTF {r:.1f} (goal >= 20; before the network form: RTF {OLD_RTF[program]} on a quiet "
+              f"machine), {res.messages} messages")
+        if args.old_tree:
+            print(f"{program:<16} old two-node plant ({args.old_tree}), full bag, now: "
+                  f"RTF {old_rtf(args.old_tree, program):.1f}")
         r2, wall2, _ = rtf(program, record=False)
-        print(f"{program:<16} without bag:    RTF {r2:.1f}")
-    _, wall_ours, ours = rtf("engage.yaml", record=False)
+        print(f"{program:<16} network form, no bag:  RTF {r2:.1f}")
+    _, wall_ours, ours = rtf("engage.yaml", record=False, overrides=AS_BEFORE)
     peak_ours = ours.packs["k1"].peak_torque
     rtol = 1e-3
     while True:

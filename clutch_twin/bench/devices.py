@@ -48,7 +48,7 @@ class BenchDevices:
         self.plant = Drivetrain(cfg.plant, cfg.network, self.period)
         ts = cfg.torque_speed_sensor
         names = self.plant.truth().names
-        self._shaft_index = {"input": names.index(ts.input_at), "output": names.index(ts.output_at)}
+        self._shaft_cols = (names.index(ts.input_at), names.index(ts.output_at))
         self.speed_sensors = {s: speed_sensor(ts, f"{s}_shaft", seed) for s in ("input", "output")}
         self.torque_sensors = {s: torque_sensor(ts, f"{s}_shaft", seed) for s in ("input", "output")}
         self.pressure_sensors = {k: pressure_sensor(cfg.pressure_sensor, f"pressure/{k}", seed)
@@ -108,7 +108,7 @@ class BenchDevices:
     def _update_sensors(self, dt: float) -> None:
         tr = self.truth
         v, e = tr.velocity, tr.effort
-        i, o = self._shaft_index["input"], self._shaft_index["output"]
+        i, o = self._shaft_cols
         self.speed_sensors["input"].update(dt, v[i])
         self.speed_sensors["output"].update(dt, v[o])
         self.torque_sensors["input"].update(dt, e[i])

@@ -144,6 +144,8 @@ class Drivetrain:
         bindings = network.bindings()
         self._slots = {ch: [dl.input_slot(n) for n in names]
                        for ch, names in bindings.items() if ch != "clamp_force"}
+        self._motor_slots = tuple(self._slots.get("motor_torque", ()))
+        self._brake_slots = tuple(self._slots.get("brake_torque", ()))
         self.names = list(bindings.get("clamp_force", []))      # clamp-force elements
         self._clamp = [(k, dl.input_slot(k)) for k in self.names]
         self._k = {f.name: dl.friction_index(f.name) for f in network.frictions}
@@ -156,6 +158,9 @@ class Drivetrain:
         self._period_loop = [(k, self._k[k], el) for k, el in self.elements.items()]
         self._effort = [self._effort_plan(i) for i in network.inertias]
         self._J = {i.name: i.J for i in network.inertias}
+        self._truth_fn = self._compile_truth()
+        self._speed_nodes = tuple(self.channel_node(ch) if ch in bindings else -1
+                                  for ch in ("motor_torque", "brake_torque"))
         self.motor_torque = 0.0
         self.brake_torque = 0.0
         self.inputs: dict[str, float] = {ch: 0.0 for ch in self._slots}
@@ -213,12 +218,12 @@ class Drivetrain:
         self.motor_torque = motor_torque
         self.brake_torque = tb = brake_torque if brake_torque > 0.0 else 0.0
         u = dl.inputs_for_step()
-        slots = self._slots
-        for s in slots.get("motor_torque", ()):
+        for s in self._motor_slots:
             u[s] = motor_torque
-        for s in slots.get("brake_torque", ()):
+        for s in self._brake_slots:
             u[s] = tb
         if inputs:
+            slots = self._slots
             for ch, v in inputs.items():
                 if ch not in slots:
                     raise NetworkError(f"inputs.{ch}", f"no element is bound to channel {ch!r} "
@@ -262,16 +267,23 @@ class Drivetrain:
         """Speed [rad/s] of a named inertia."""
         return self.driveline.w[self._node_of[inertia]]
 
-    def channel_speed(self, channel: str) -> float:
-        """Speed [rad/s] of the inertia the (first) element bound to ``channel`` acts on."""
+    def channel_node(self, channel: str) -> int:
+        """Solver node of the inertia the (first) element bound to ``channel`` acts on."""
         name = self.network.bindings()[channel][0]
         c = next((c for c in self.network.connections if c.name == name), None)
         at = c.params["at"] if c is not None else self.network.friction(name).b
-        return self.speed(at)
+        return self._node_of[at]
+
+    def channel_speed(self, channel: str) -> float:
+        """Speed [rad/s] of the inertia the (first) element bound to ``channel`` acts on."""
+        return self.driveline.w[self.channel_node(channel)]
 
     def speeds(self) -> tuple[float, float]:
-        """(motor-side, brake-side) speeds [rad/s]: where motor_torque and brake_torque act."""
-        return self.channel_speed("motor_torque"), self.channel_speed("brake_torque")
+        """(motor-side, brake-side) speeds [rad/s]: where motor_torque and brake_torque act
+        (0 for a channel no element takes)."""
+        w = self.driveline.w
+        nm, nb = self._speed_nodes
+        return (w[nm] if nm >= 0 else 0.0), (w[nb] if nb >= 0 else 0.0)
 
     # ------------------------------------------------------------ outputs
     def applied_torques(self, taus: Sequence[float]) -> dict[str, float]:
@@ -307,33 +319,77 @@ class Drivetrain:
         """Ground truth of every rotating part now."""
         dl = self.driveline
         acc, taus = dl.sample()
-        w, phi = dl.w, dl.phi
-        applied = self.applied_torques(taus)
-        node_of = self._node_of
-        pos, vel, eff = [], [], []
-        for inertia, (how, what) in zip(self.network.inertias, self._effort):
-            n = node_of[inertia.name]
-            pos.append(phi[n])
-            vel.append(w[n])
-            if how == "applied":
-                eff.append(applied[what])
-            elif how == "coupling":
-                sign, side = what
-                s = 0.0
-                for m in side:
-                    s += applied[m] - self._J[m] * acc[node_of[m]]
-                eff.append(s if sign > 0 else -s)
-            else:
-                sp = dl.springs[what]
-                eff.append(-(sp.c * (phi[sp.b] - phi[sp.a] - sp.phi_rel0) + sp.d * (w[sp.b] - w[sp.a])))
-        for k, idx, el in self._truth_frictions:
-            pa = phi[el.a] if el.a >= 0 else 0.0
-            wa = w[el.a] if el.a >= 0 else 0.0
-            pos.append(pa - el.rb * phi[el.b])
-            vel.append(wa - el.rb * w[el.b])
-            eff.append(-taus[idx])
+        pos, vel, eff = self._truth_fn(dl.phi, dl.w, acc, taus, dl._inputs)
         temps = {k: el.temperature for k, el in self._temps}
         return Truth(dl.t, self._joint_names, pos, vel, eff, temps, len(self.network.inertias))
+
+    def _compile_truth(self) -> Any:
+        """Straight-line code for the truth joints (the same sums as :meth:`applied_torques`)."""
+        from .expr import BUILTINS, inline
+        dl = self.driveline
+        node_of = self._node_of
+        ns: dict[str, Any] = dict(BUILTINS)
+        terms: dict[str, list[str]] = {i.name: [] for i in self.network.inertias}
+        lines = ["def truth(phi, w, acc, taus, u):"]
+        for j, c in enumerate(self.network.connections):
+            p = c.params
+            if c.type == "torque":
+                terms[p["at"]].append(f"+ u[{dl.input_slot(c.name)}]")
+            elif c.type == "quadratic_load":
+                n = node_of[p["at"]]
+                terms[p["at"]].append(f"+ {p['tau_nominal']!r} * (w[{n}] / {p['w_nominal']!r}) ** 2")
+            elif c.type == "spring":
+                na, nb = node_of[p["a"]], node_of[p["b"]]
+                lines.append(f"    S{j} = {p.get('c', 0.0)!r} * (phi[{nb}] - phi[{na}] - {p.get('phi_rel0', 0.0)!r})"
+                             f" + {p.get('d', 0.0)!r} * (w[{nb}] - w[{na}])")
+                terms[p["b"]].append(f"- S{j}")
+                terms[p["a"]].append(f"+ S{j}")
+        for f in self.network.frictions:
+            el = self.elements[f.name]
+            k = self._k[f.name]
+            drag = el.expression("DRAG")
+            if drag:
+                ns[f"el{k}"] = el
+                wb = f"{el.rb!r} * w[{el.b}]"
+                wr = f"({wb} - w[{el.a}])" if el.a >= 0 else f"({wb})"
+                d = inline(drag, {"wr": wr}, el.consts, f"e{k}_", ns)
+                lines.append(f"    t{k} = taus[{k}] if el{k}.mode == 0 else taus[{k}] + {d}")
+            else:
+                lines.append(f"    t{k} = taus[{k}]")
+            terms[f.b].append(f"- {el.rb!r} * t{k}")
+            if f.a is not None:
+                terms[f.a].append(f"+ t{k}")
+        names = [i.name for i in self.network.inertias]
+        for idx, name in enumerate(names):
+            lines.append(f"    A{idx} = 0.0 " + (" ".join(terms[name]) or "+ 0.0"))
+        pos, vel, eff = [], [], []
+        for idx, (inertia, (how, what)) in enumerate(zip(self.network.inertias, self._effort)):
+            n = node_of[inertia.name]
+            pos.append(f"phi[{n}]")
+            vel.append(f"w[{n}]")
+            if how == "applied":
+                eff.append(f"A{idx}")
+            elif how == "coupling":
+                sign, side = what
+                lines.append(f"    C{idx} = 0.0")
+                for m in side:
+                    lines.append(f"    C{idx} += A{names.index(m)} - {self._J[m]!r} * acc[{node_of[m]}]")
+                eff.append(f"C{idx}" if sign > 0 else f"-C{idx}")
+            else:
+                sp = dl.springs[what]
+                eff.append(f"-({sp.c!r} * (phi[{sp.b}] - phi[{sp.a}] - {sp.phi_rel0!r}) "
+                           f"+ {sp.d!r} * (w[{sp.b}] - w[{sp.a}]))")
+        for k, idx, el in self._truth_frictions:
+            pa = f"phi[{el.a}]" if el.a >= 0 else "0.0"
+            wa = f"w[{el.a}]" if el.a >= 0 else "0.0"
+            pos.append(f"{pa} - {el.rb!r} * phi[{el.b}]")
+            vel.append(f"{wa} - {el.rb!r} * w[{el.b}]")
+            eff.append(f"-taus[{idx}]")
+        lines.append(f"    return [{', '.join(pos)}], [{', '.join(vel)}], [{', '.join(eff)}]")
+        src = "\n".join(lines)
+        exec(compile(src, "<drivetrain truth>", "exec"), ns)  # noqa: S102 - from the checked network
+        self._truth_source = src
+        return ns["truth"]
 
     def pack_mode(self, k: str) -> int:
         return self.driveline.frictions[self._k[k]].mode
