@@ -229,3 +229,15 @@ def test_describe_of_a_bad_network_exits_2(tmp_path, capsys):
     path = _edit_hmcvt(tmp_path, _put("k1", "a", "nowhere"))
     assert main(["describe", "--config", str(path)]) == 2
     assert "clutch_plant.k1.a: unknown inertia 'nowhere'" in capsys.readouterr().err
+
+
+def test_the_readme_network_example_is_a_complete_bench(tmp_path):
+    text = (ROOT / "README.md").read_text()
+    section = text[text.index("### The bench as a driveline network"):]
+    example = section[section.index("```yaml") + len("```yaml"):section.index("```", section.index("```yaml") + 7)]
+    path = tmp_path / "example.yaml"
+    path.write_text(example)
+    cfg = load_bench_config(path)
+    dev = BenchDevices(cfg)
+    assert dev.truth.names == ["motor", "input_shaft", "output_shaft", "brake", "k1"]
+    assert [c.type for c in cfg.network.connections] == ["spring", "rigid", "torque"]

@@ -151,8 +151,11 @@ BENCH_DEVICES = {"motor_torque": "drive_motor", "brake_torque": "powder_brake"}
 
 
 def bench_devices(pf: ParamsFile) -> dict[str, str]:
-    """Channel -> device node for every device with a section in the params file."""
-    return {ch: node for node, ch in DEVICE_CHANNELS.items() if node in pf.nodes}
+    """Channel -> device node: the in-process bench's drive motor and powder brake (always
+    present), and every other device with a section in the params file."""
+    out = dict(BENCH_DEVICES)
+    out.update({ch: node for node, ch in DEVICE_CHANNELS.items() if node in pf.nodes})
+    return out
 
 
 def is_network_form(own: Mapping[str, Any]) -> bool:
