@@ -51,35 +51,40 @@ from clutch_twin.programs.schema import load_program
 root = Path(sys.argv[1])
 cfg = load_bench_config(root / "config" / "hmcvt.yaml")
 prog = load_program(root / "config" / "programs" / sys.argv[2], cfg.packs)
-best = math.inf
+best = cpu = math.inf
 for _ in range(3):
     with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = run_program(cfg, prog, Path(tmp) / "bag")
         best = min(best, time.perf_counter() - t0)
-print(res.duration / best)
+        cpu = min(cpu, time.process_time() - c0)
+print(res.duration / best, res.duration / cpu)
 """
 
 
-def old_rtf(tree: Path, program: str) -> float:
-    """RTF with the full bag of the old tree at ``tree`` (run in its own interpreter)."""
+def old_rtf(tree: Path, program: str) -> tuple[float, float]:
+    """(wall, CPU) RTF with the full bag of the old tree at ``tree`` (its own interpreter)."""
     import os
     import subprocess
     env = dict(os.environ, PYTHONPATH=str(tree), PYTHONDONTWRITEBYTECODE="1")
     out = subprocess.run([sys.executable, "-c", _OLD_SNIPPET, str(tree), program], env=env,
                          capture_output=True, text=True, check=True)
-    return float(out.stdout.strip().splitlines()[-1])
+    wall, cpu = out.stdout.strip().splitlines()[-1].split()
+    return float(wall), float(cpu)
 
 
 def rtf(program: str, record: bool, overrides: list[str] | None = None) -> tuple[float, float, object]:
+    """(wall RTF, best wall [s], result); the CPU-time RTF is in ``result.cpu_rtf``."""
     cfg = load_bench_config(CONFIG, overrides or [])
     prog = load_program(ROOT / "config" / "programs" / program, cfg.packs)
-    best, result = math.inf, None
+    best, cpu, result = math.inf, math.inf, None
     for _ in range(3):
         with tempfile.TemporaryDirectory() as tmp:
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             result = run_program(cfg, prog, Path(tmp) / "bag" if record else None)
             best = min(best, time.perf_counter() - t0)
+            cpu = min(cpu, time.process_time() - c0)
+    result.cpu_rtf = result.duration / cpu
     return result.duration / best, best, result
 
 
@@ -150,15 +155,17 @@ def main() -> None:
     ap.add_argument("--old-tree", type=Path, help="source tree of the pre-network plant to measure now")
     args = ap.parse_args()
     print(f"machine: {platform.node()} {platform.machine()}, python {platform.python_version()}, "
+          f"CPU-time RTF = simulated / process CPU time (less sensitive to other load), "
           f"load average {' '.join(f'{x:.1f}' for x in __import__('os').getloadavg())}; best of 3 runs")
     for program in ("engage.yaml", "hm1_to_hm2.yaml"):
         r, wall, res = rtf(program, record=True)
         print(f"{program:<16} network form, full bag: {res.duration:.3f} s simulated in {wall:.3f} s wall, "
-              f"RTF {r:.1f} (goal >= 20; before the network form: RTF {OLD_RTF[program]} on a quiet "
-              f"machine), {res.messages} messages")
+              f"RTF {r:.1f} (CPU-time RTF {res.cpu_rtf:.1f}; goal >= 20; before the network form: "
+              f"RTF {OLD_RTF[program]} on a quiet machine), {res.messages} messages")
         if args.old_tree:
+            ow, oc = old_rtf(args.old_tree, program)
             print(f"{program:<16} old two-node plant ({args.old_tree}), full bag, now: "
-                  f"RTF {old_rtf(args.old_tree, program):.1f}")
+                  f"RTF {ow:.1f} (CPU-time RTF {oc:.1f})")
         r2, wall2, _ = rtf(program, record=False)
         print(f"{program:<16} network form, no bag:  RTF {r2:.1f}")
     _, wall_ours, ours = rtf("engage.yaml", record=False, overrides=AS_BEFORE)
