@@ -155,7 +155,10 @@ class Drivetrain:
         self._truth_frictions = [(f.name, self._k[f.name], self.elements[f.name])
                                  for f in network.frictions if f.cls.truth_joint]
         self._temps = [(k, el) for k, el in self.elements.items() if hasattr(el, "temperature")]
-        self._period_loop = [(k, self._k[k], el) for k, el in self.elements.items()]
+        from .elements.base import FrictionElement
+        self._period_loop = [(k, self._k[k], el.after_period if type(el).after_period
+                              is not FrictionElement.after_period else None)
+                             for k, el in self.elements.items()]
         self._effort = [self._effort_plan(i) for i in network.inertias]
         self._J = {i.name: i.J for i in network.inertias}
         self._truth_fn = self._compile_truth()
@@ -249,12 +252,13 @@ class Drivetrain:
         work = dl.work
         prev = self._work_prev
         power = self.friction_power
-        for k, idx, el in self._period_loop:
+        for k, idx, hook in self._period_loop:
             w = work[idx]
             p = (w - prev[k]) / period
             prev[k] = w
             power[k] = p
-            el.after_period(period, p)
+            if hook is not None:
+                hook(period, p)
 
     def estop_state(self) -> None:
         """Remove motor torque at once (the valves drain in the hydraulics)."""

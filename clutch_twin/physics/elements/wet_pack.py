@@ -102,8 +102,9 @@ class WetPack(FrictionElement):
         self.thermal = PlateThermal(thermal or ThermalParams(),
                                     params.face_area * params.friction_surfaces)
         self.thermal_params = thermal or ThermalParams()
-        if isinstance(self._law, TemperatureFriction):
-            self._law.temperature = self.thermal.steel_temperature
+        self._temp_law = self._law if isinstance(self._law, TemperatureFriction) else None
+        if self._temp_law is not None:
+            self._temp_law.temperature = self.thermal.steel_temperature
 
     def law(self) -> FrictionLaw:
         return self.pack.make_law()
@@ -115,8 +116,8 @@ class WetPack(FrictionElement):
     def after_period(self, period: float, friction_power: float) -> None:
         """Plate temperatures after one device period of mean friction power [W]."""
         self.thermal.step(period, friction_power)
-        if isinstance(self._law, TemperatureFriction):
-            self._law.temperature = self.thermal.steel_temperature
+        if self._temp_law is not None:
+            self._temp_law.temperature = self.thermal.steel_temperature
 
     @property
     def temperature(self) -> float:
