@@ -37,7 +37,9 @@ setup(
     install_requires=["numpy", "scipy", "rosbags>=0.10", "pyyaml", "matplotlib", "mcap", "tqdm"],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
-        "test": ["pytest", "mcap"],
+        "test": ["pytest", "mcap", "dask[distributed]"],
+        # `sweep`/`fit --scheduler`: Dask as the distributed engine (the default process pool needs none)
+        "dask": ["dask[distributed]"],
     },
     zip_safe=True,
     maintainer="clutch_twin developers",

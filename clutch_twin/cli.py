@@ -23,10 +23,11 @@ from .programs.schema import ProgramError
 def _run(args: argparse.Namespace) -> int:
     from .bench.config_model import load_bench_config
     from .bench.runner import run_program
-    from .programs.schema import load_program
+    from .programs.overrides import load_program_overridden, split_overrides
 
-    cfg = load_bench_config(args.config, args.set or [])
-    program = load_program(args.program, cfg.packs)
+    params, program_overrides = split_overrides(args.set or [])  # program.PATH=VALUE: the program
+    cfg = load_bench_config(args.config, params)
+    program = load_program_overridden(args.program, cfg.packs, program_overrides)
     out = Path(args.out)
     if out.exists() and not args.force:
         raise BagError(f"{out}: output exists; refusing to overwrite it (use --force to replace it)")
@@ -51,7 +52,8 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--program", required=True, help="shift program YAML")
     p.add_argument("--out", required=True, help="output bag directory (must not exist unless --force)")
     p.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE",
-                   help="override a parameter, e.g. solenoid_valve.k1.line_pressure=3e6 (repeatable)")
+                   help="override a parameter, e.g. solenoid_valve.k1.line_pressure=3e6, or a program "
+                   "value, e.g. program.steps[0].set.motor_speed=37.7 (repeatable)")
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     p.add_argument("--seed", type=int, default=0, help="sensor-noise seed (default 0)")
     p.add_argument("--force", action="store_true", help="replace an existing --out bag once the new one is complete")

@@ -1,0 +1,112 @@
+"""One study point: a deterministic in-process run with overrides, executed in a worker.
+
+A point's overrides are ``KEY=VALUE`` strings: ``NODE.PARAM`` keys override the
+bench params file (:func:`~clutch_twin.bench.config_model.load_bench_config`),
+``program.PATH`` keys the program (:mod:`clutch_twin.programs.overrides`).
+Workers get file *paths*: on a cluster, config, program, drive and measured
+bags must be readable at the same path on every worker (a shared filesystem).
+The worker functions never raise: a failed point comes back as
+``{"status": "error", "error": "..."}`` so the others go on.
+"""
+from __future__ import annotations
+
+import shutil
+import tempfile
+import traceback
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What every point of a study shares (paths, fixed overrides, seed, drive traces)."""
+
+    config: str
+    program: str
+    fixed: tuple[str, ...] = ()
+    seed: int = 0
+    max_duration: float = 3600.0
+    drive_from: str | None = None
+    drive_topics: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class CompareTask:
+    """What a fit point compares its run with: the measured bag, a spec file, an alignment."""
+
+    measured: str
+    spec: str | None = None
+    align: str | None = None
+    topics: tuple[str, ...] | None = field(default=None)
+
+
+def prepare(spec: RunSpec, overrides: Sequence[str] = (), *, with_drive: bool = True) -> tuple[Any, Any, Any]:
+    """Validated ``(BenchConfig, Program, DriveTraces | None)`` of one point.
+
+    Raises ConfigError / ProgramError / ParamError / BagError naming file, key and reason.
+    """
+    from ..bench.config_model import load_bench_config
+    from ..programs.overrides import load_program_overridden, split_overrides
+    params, program = split_overrides(list(spec.fixed) + list(overrides))
+    cfg = load_bench_config(spec.config, params)
+    prog = load_program_overridden(spec.program, cfg.packs, program)
+    drive = None
+    if spec.drive_from and with_drive:
+        from ..bench.drive import load_drive
+        drive = load_drive(spec.drive_from, list(spec.drive_topics), cfg.packs)
+    return cfg, prog, drive
+
+
+def _error(index: int, exc: BaseException) -> dict[str, Any]:
+    text = " ".join(str(exc).split()) or type(exc).__name__
+    return {"index": index, "status": "error", "error": f"{type(exc).__name__}: {text}",
+            "traceback": traceback.format_exc(limit=8)}
+
+
+def run_point(spec: RunSpec, index: int, overrides: Sequence[str], bag: str | None = None) -> dict[str, Any]:
+    """Run one point (optionally into ``bag``); the runner's summary dict, or an error dict."""
+    try:
+        from ..bench.runner import run_program
+        cfg, prog, drive = prepare(spec, overrides)
+        res = run_program(cfg, prog, bag, seed=spec.seed, max_duration=spec.max_duration, drive=drive)
+        out = res.as_dict()
+        out["index"] = index
+        return out
+    except Exception as exc:  # noqa: BLE001 - a failed point is recorded, the study goes on
+        return _error(index, exc)
+
+
+def compare_point(spec: RunSpec, index: int, overrides: Sequence[str], cmp: CompareTask,
+                  keep: str | None = None) -> dict[str, Any]:
+    """Run one point into a temporary bag and compare it with the measured bag.
+
+    Returns, per compared signal, the common grid ``t`` (reference time base),
+    the measured values ``ref`` and the twin's ``cand`` (float lists), the
+    compare verdict, and the run's status; ``keep``: move the bag there.
+    Only these arrays travel back to the client, never the bag.
+    """
+    try:
+        from ..bag.compare import compare_bags, load_spec
+        from ..bench.runner import run_program
+        cfg, prog, drive = prepare(spec, overrides)
+        cspec = load_spec(cmp.spec) if cmp.spec else None
+        tmp = Path(tempfile.mkdtemp(prefix="clutch_twin_fit_"))
+        try:
+            bag = tmp / "twin"
+            res = run_program(cfg, prog, bag, seed=spec.seed, max_duration=spec.max_duration, drive=drive)
+            result = compare_bags(cmp.measured, bag, cspec, align=cmp.align, topics=cmp.topics)
+            if keep is not None:
+                shutil.move(str(bag), keep)
+        finally:
+            shutil.rmtree(tmp, ignore_errors=True)
+        return {"index": index, "status": res.status, "reason": res.reason, "passed": result.passed,
+                "offset": result.offset,
+                "signals": {s.spec.name: {"t": np.asarray(s.t).tolist(), "ref": np.asarray(s.ref).tolist(),
+                                          "cand": np.asarray(s.cand).tolist(),
+                                          "nrmse": s.metrics.nrmse, "passed": s.passed}
+                            for s in result.signals}}
+    except Exception as exc:  # noqa: BLE001 - the fit decides what a failed run means
+        return _error(index, exc)
