@@ -74,6 +74,7 @@ _EXTERNAL = [
     ("clutch_twin.bag.cli_validation", "add_import_csv_parser"),
     ("clutch_twin.bag.info", "add_info_parser"),
     ("clutch_twin.bench.sweep", "add_sweep_parser"),
+    ("clutch_twin.study.fit", "add_fit_parser"),
     ("clutch_twin.analysis.cli", "add_analyze_parser"),
 ]
 

@@ -174,6 +174,8 @@ def run_sweep(config: str, program: str, vary: Sequence[str], out: Path, *, fixe
                 raise BagError(f"{bag}: exists; refusing to overwrite it")
             raise BagError(f"{bag}: a bag of an unfinished point exists; remove it to resume")
         tasks.append((spec, i, [f"{k}={v}" for k, v in points[i]], bag))
+    # the backend (a cluster to reach or start) before anything is written
+    backend = open_backend(scheduler, jobs) if tasks else None
     out.mkdir(parents=True, exist_ok=True)
     (out / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
     cols = _columns(axes, packs, bags)
@@ -182,8 +184,7 @@ def run_sweep(config: str, program: str, vary: Sequence[str], out: Path, *, fixe
     stream_rows = [rows[i] for i in sorted(rows)]
     (out / STREAM).write_text("".join(json.dumps(r, default=str) + "\n" for r in stream_rows))
     _write_table(out, stream_rows, cols)
-    if tasks:
-        backend = open_backend(scheduler, jobs if jobs is not None else None)
+    if backend is not None:
         with backend, (out / STREAM).open("a") as js, (out / "sweep.csv").open("a", newline="") as fh, \
                 progress(total=len(tasks), desc="sweep", unit="pt", quiet=quiet) as bar:
             writer = csv.DictWriter(fh, fieldnames=cols, extrasaction="ignore")

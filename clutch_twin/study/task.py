@@ -104,9 +104,32 @@ def compare_point(spec: RunSpec, index: int, overrides: Sequence[str], cmp: Comp
             shutil.rmtree(tmp, ignore_errors=True)
         return {"index": index, "status": res.status, "reason": res.reason, "passed": result.passed,
                 "offset": result.offset,
-                "signals": {s.spec.name: {"t": np.asarray(s.t).tolist(), "ref": np.asarray(s.ref).tolist(),
-                                          "cand": np.asarray(s.cand).tolist(),
-                                          "nrmse": s.metrics.nrmse, "passed": s.passed}
-                            for s in result.signals}}
+                "signals": signal_arrays(result), "clutch": clutch_checks(result)}
     except Exception as exc:  # noqa: BLE001 - the fit decides what a failed run means
         return _error(index, exc)
+
+
+def signal_arrays(result: Any) -> dict[str, dict[str, Any]]:
+    """Per compared signal of a CompareResult: grid, measured and twin values, tolerance scale."""
+    out = {}
+    for s in result.signals:
+        tol = s.spec.tolerance
+        out[s.spec.name] = {"t": np.asarray(s.t).tolist(), "ref": np.asarray(s.ref).tolist(),
+                            "cand": np.asarray(s.cand).tolist(), "nrmse": s.metrics.nrmse,
+                            "passed": s.passed,
+                            "tolerance": {"nrmse": tol.nrmse, "rmse": tol.rmse, "max_abs": tol.max_abs}}
+    return out
+
+
+def clutch_checks(result: Any) -> dict[str, dict[str, Any]]:
+    """The checked clutch metrics of a CompareResult: ``pack.metric`` -> difference and limit."""
+    out = {}
+    for p in result.packs:
+        for m in p.metrics:
+            if m.check is None:
+                continue
+            relative = m.name in ("friction_work", "peak_power")
+            out[f"{p.pack}.{m.name}"] = {"diff": m.rel_diff if relative else m.diff,
+                                         "limit": m.check.limit, "both_missing": m.ref is None and m.cand is None,
+                                         "passed": m.passed}
+    return out
