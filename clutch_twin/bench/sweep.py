@@ -33,7 +33,7 @@ from ..physics.params import ParamError
 from ..progress import progress
 from ..study.backends import open_backend
 from ..study.designs import Axis, design_points, parse_axes, parse_design
-from ..study.task import RunSpec, prepare, run_point
+from ..study.task import RunSpec, prepare, resolve_paths, run_point
 
 METRICS = ("peak_torque", "lock_up_time", "slip_time", "friction_work", "peak_friction_power",
            "max_temperature")
@@ -60,13 +60,13 @@ def validate_points(spec: RunSpec, axes: Sequence[Axis], points: Sequence[list[t
 
     Returns the bench's pack names.
     """
-    def check(overrides: list[str], what: str, with_drive: bool = False) -> Any:
+    def check(overrides: list[str], what: str, with_drive: bool = False, opt: str = "--vary") -> Any:
         try:
             return prepare(spec, overrides, with_drive=with_drive)[0]
         except (LocatedError, ParamError, BagError) as exc:
-            raise ConfigError("--vary", what, f"{exc}") from None
+            raise ConfigError(opt, what, f"{exc}") from None
 
-    cfg = check([], "(fixed settings)", with_drive=True)
+    cfg = check([], " ".join(spec.fixed) or "(no overrides)", with_drive=True, opt="--set")
     # each value of a list axis alone first: the message then names the culprit exactly
     first = dict(points[0]) if points else {}
     for a in axes:
@@ -166,14 +166,16 @@ def run_sweep(config: str, program: str, vary: Sequence[str], out: Path, *, fixe
     elif resume and out.exists() and any(out.iterdir()):
         raise ConfigError(str(out), "--resume", f"no {MANIFEST}: not a sweep directory")
     todo = [i for i in range(len(points)) if i not in done]
+    # workers of a Dask cluster may run elsewhere: absolute paths (on a filesystem they share)
+    worker_spec = resolve_paths(spec) if scheduler else spec
     tasks = []
     for i in todo:
-        bag = str(out / f"point_{i:03d}") if bags else None
+        bag = str((out.resolve() if scheduler else out) / f"point_{i:03d}") if bags else None
         if bag and Path(bag).exists():
             if not resume:
                 raise BagError(f"{bag}: exists; refusing to overwrite it")
             raise BagError(f"{bag}: a bag of an unfinished point exists; remove it to resume")
-        tasks.append((spec, i, [f"{k}={v}" for k, v in points[i]], bag))
+        tasks.append((worker_spec, i, [f"{k}={v}" for k, v in points[i]], bag))
     # the backend (a cluster to reach or start) before anything is written
     backend = open_backend(scheduler, jobs) if tasks else None
     out.mkdir(parents=True, exist_ok=True)

@@ -8,8 +8,8 @@ sees them) divided by the signal's tolerance scale (NRMSE limit x measured
 range, else its RMSE or max-abs limit, else the range) and by
 ``sqrt(samples)``; per checked clutch metric (lock-up time, slip duration,
 friction work, ...) its difference over its limit.  The cost is half the sum of
-squares of those ratios.  :func:`scipy.optimize.least_squares` (dogbox: rectangular trust regions, which step off a bound freely) moves
-the free parameters, normalised to ``[0, 1]`` over their ``LO:HI`` bounds; the
+squares of those ratios.  :func:`scipy.optimize.least_squares` (dogbox:
+rectangular trust regions, which step off a bound freely) moves the free parameters, normalised to ``[0, 1]`` over their ``LO:HI`` bounds; the
 Jacobian is by forward differences (``--fd-step``, a fraction of each range)
 whose columns run in parallel on the sweep backend (process pool or Dask).
 
@@ -47,7 +47,8 @@ from ..physics.params import ParamError
 from ..progress import progress
 from .backends import Backend, open_backend
 from .designs import fmt_value, parse_axis
-from .task import CompareTask, RunSpec, clutch_checks, compare_point, prepare, signal_arrays
+from .task import (CompareTask, RunSpec, clutch_checks, compare_point, prepare, resolve_paths,
+                   signal_arrays)
 
 
 class FitError(RuntimeError):
@@ -321,7 +322,10 @@ def run_fit(args: argparse.Namespace) -> int:
         raise ConfigError("--max-runs", str(args.max_runs), f"needs at least {len(frees) + 2} runs")
     if not Path(args.measured).exists():
         raise BagError(f"{args.measured}: measured bag not found")
-    cmp = CompareTask(str(Path(args.measured).resolve()), args.signals, args.align)
+    if args.scheduler:  # workers elsewhere: absolute paths (on a filesystem they share)
+        spec = resolve_paths(spec)
+    cmp = CompareTask(str(Path(args.measured).resolve()),
+                      str(Path(args.signals).resolve()) if args.signals else None, args.align)
     start = [f"{f.key}={fmt_value(f.x0)}" for f in frees]
     try:
         cspec = load_spec(args.signals) if args.signals else None

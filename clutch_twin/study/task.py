@@ -43,6 +43,16 @@ class CompareTask:
     topics: tuple[str, ...] | None = field(default=None)
 
 
+def resolve_paths(spec: RunSpec) -> RunSpec:
+    """``spec`` with absolute paths, for workers whose working directory is not ours."""
+    from dataclasses import replace
+
+    def absolute(p: str | None) -> str | None:
+        return str(Path(p).resolve()) if p else p
+    return replace(spec, config=absolute(spec.config), program=absolute(spec.program),
+                   drive_from=absolute(spec.drive_from))
+
+
 def prepare(spec: RunSpec, overrides: Sequence[str] = (), *, with_drive: bool = True) -> tuple[Any, Any, Any]:
     """Validated ``(BenchConfig, Program, DriveTraces | None)`` of one point.
 
