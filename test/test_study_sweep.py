@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import csv
 import json
+import os
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -191,3 +194,18 @@ def test_the_sweep_axis_parser_rejects_malformed_items():
         parse_axes(["nodot=1,2"])
     with pytest.raises(ConfigError, match="varied twice"):
         parse_axes(["a.b=1", "a.b=2"])
+
+
+def test_the_default_process_pool_does_not_import_dask(tmp_path):
+    code = (
+        "import sys\n"
+        "from clutch_twin.cli import main\n"
+        f"rc = main(['sweep', '--config', {HMCVT!r}, '--program', {ENGAGE!r}, '--out', {str(tmp_path / 's')!r},"
+        f" '--quiet', '--jobs', '2', *{SHORT!r}, '--vary', 'clutch_plant.k1.mu_slip=0.04,0.12'])\n"
+        "assert rc == 0, rc\n"
+        "assert not [m for m in sys.modules if m.split('.')[0] in ('dask', 'distributed')]\n"
+    )
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    assert len(_rows(tmp_path / "s")) == 2
