@@ -14,7 +14,7 @@ CFG = ROOT / "config"
 HMCVT = str(CFG / "hmcvt.yaml")
 ENGAGE = str(CFG / "programs" / "engage.yaml")
 SHORT = ["--set", "program.steps[0].wait.time=0.3", "--set", "program.steps[2].wait.time=0.3"]
-TRUE = {"clutch_plant.k1.mu_slip": 0.06, "clutch_plant.output_inertia": 4.5}
+TRUE = {"clutch_plant.k1.mu_slip": 0.06, "clutch_plant.output_shaft.J": 4.5}
 
 SYNTHETIC_SPEC = """\
 signals:
@@ -50,11 +50,11 @@ def test_fit_recovers_two_known_parameters_within_2_percent_in_bounded_runs(tmp_
     out = tmp_path / "fit"
     code = main(["fit", "--config", HMCVT, "--program", ENGAGE, "--measured", str(bag), *SHORT,
                  "--signals", str(spec), "--free", "clutch_plant.k1.mu_slip=0.02:0.12",
-                 "--free", "clutch_plant.output_inertia=2:10", "--max-runs", "30", "--jobs", "2",
+                 "--free", "clutch_plant.output_shaft.J=2:10", "--max-runs", "30", "--jobs", "2",
                  "--out", str(out), "--quiet"])
     assert code == 0
     res = json.loads((out / "fit.json").read_text())
-    assert res["start"] == {"clutch_plant.k1.mu_slip": 0.04, "clutch_plant.output_inertia": 5.7}
+    assert res["start"] == {"clutch_plant.k1.mu_slip": 0.04, "clutch_plant.output_shaft.J": 5.7}
     for key, true in TRUE.items():
         assert res["values"][key] == pytest.approx(true, rel=0.02)
         assert 0 < res["sigma"][key] < 0.02 * true
@@ -65,8 +65,7 @@ def test_fit_recovers_two_known_parameters_within_2_percent_in_bounded_runs(tmp_
 
 
 WALK_SET = ["clutch_plant.k1.thermal.initial_temperature=40", "clutch_plant.k1.thermal.oil_temperature=40",
-            "clutch_plant.initial_input_speed=104.72", "clutch_plant.initial_slip=104.72",
-            "clutch_plant.initial_slip_pack=k1"]
+            "clutch_plant.motor.w0=104.72"]     # output shaft at 0: 104.72 rad/s initial slip of k1
 
 
 def test_fit_finds_the_walkthrough_output_inertia_and_its_params_file_passes_compare(tmp_path, capsys):
@@ -80,13 +79,13 @@ def test_fit_finds_the_walkthrough_output_inertia_and_its_params_file_passes_com
     out = tmp_path / "fit"
     code = main(["fit", "--config", str(CFG / "single_clutch.yaml"), "--program", program,
                  "--measured", str(measured), "--signals", spec, *drive, *fixed,
-                 "--free", "clutch_plant.output_inertia=0.05:5", "--max-runs", "30", "--out", str(out),
+                 "--free", "clutch_plant.output_shaft.J=0.05:5", "--max-runs", "30", "--out", str(out),
                  "--quiet"])
     assert code == 0
     res = json.loads((out / "fit.json").read_text())
     # the README's manual fix is 2.0 kg·m² (the example trace's generator has 2.0 + 0.2 behind the
     # sensor, the twin 0.25 of brake rotor): the fit lands within 10 % of it
-    assert res["values"]["clutch_plant.output_inertia"] == pytest.approx(2.0, rel=0.10)
+    assert res["values"]["clutch_plant.output_shaft.J"] == pytest.approx(2.0, rel=0.10)
     assert res["runs"] <= 30
     # the params file it writes is a complete --config: run + compare pass with it and no --set
     twin = tmp_path / "twin"
@@ -95,16 +94,16 @@ def test_fit_finds_the_walkthrough_output_inertia_and_its_params_file_passes_com
     assert main(["compare", str(measured), str(twin), "--signals", spec]) == 0
     # and the --set lines are the fitted value
     (line,) = (out / "fitted.args").read_text().splitlines()
-    assert line.startswith("--set clutch_plant.output_inertia=")
-    assert float(line.split("=", 1)[1]) == res["values"]["clutch_plant.output_inertia"]
+    assert line.startswith("--set clutch_plant.output_shaft.J=")
+    assert float(line.split("=", 1)[1]) == res["values"]["clutch_plant.output_shaft.J"]
 
 
 @pytest.mark.parametrize("free, match", [
-    ("clutch_plant.output_inertia=5:1", "empty range"),
-    ("clutch_plant.output_inertia=1:x", "range bound 'x' is not a number"),
-    ("clutch_plant.output_inertia=1,2", "expected NODE.PARAM=LO:HI"),
-    ("clutch_plant.output_inertiaa=1:2", "unknown parameter"),
-    ("clutch_plant.output_inertia=-1:2", "bound -1 is not a valid value"),
+    ("clutch_plant.output_shaft.J=5:1", "empty range"),
+    ("clutch_plant.output_shaft.J=1:x", "range bound 'x' is not a number"),
+    ("clutch_plant.output_shaft.J=1,2", "expected NODE.PARAM=LO:HI"),
+    ("clutch_plant.output_shaft.Ja=1:2", "unknown parameter"),
+    ("clutch_plant.output_shaft.J=-1:2", "bound -1 is not a valid value"),
     ("clutch_plant.k1.friction_law=0:1", "bound 0 is not a valid value"),
     ("program.steps[7].set.motor_speed=1:2", "steps has 3 entries"),
     ("program.name=1:2", "name: expected a string"),
@@ -118,7 +117,7 @@ def test_bad_bounds_or_keys_exit_2_before_any_run(tmp_path, capsys, free, match)
 
 def test_fit_refuses_an_existing_output_and_a_missing_measured_bag(tmp_path, capsys):
     (tmp_path / "fit").mkdir()
-    args = ["fit", "--config", HMCVT, "--program", ENGAGE, "--free", "clutch_plant.output_inertia=1:9"]
+    args = ["fit", "--config", HMCVT, "--program", ENGAGE, "--free", "clutch_plant.output_shaft.J=1:9"]
     assert main(args + ["--measured", str(tmp_path), "--out", str(tmp_path / "fit")]) == 2
     assert "--force" in capsys.readouterr().err
     assert main(args + ["--measured", str(tmp_path / "nope"), "--out", str(tmp_path / "f2")]) == 2
