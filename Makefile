@@ -16,9 +16,10 @@ $(STAMP): requirements.txt requirements-core.txt setup.py
 
 setup: $(STAMP)
 
-## make demo: set up, run the HM1 -> HM2 power shift in-process into bags/demo/, print the summary
+## make demo: set up, run the HM1 -> HM2 power shift in-process into bags/demo/, print the summary,
+##            draw bags/demo/plot.png and print its path
 demo: $(STAMP)
-	$(VENV)/bin/clutch-twin run --config config/hmcvt.yaml --program config/programs/hm1_to_hm2.yaml --out $(DEMO_OUT) --force
+	$(VENV)/bin/clutch-twin run --config config/hmcvt.yaml --program config/programs/hm1_to_hm2.yaml --out $(DEMO_OUT) --force --plot
 
 ## make test: set up and run the test suite (localhost-only DDS, own domain ids)
 test: $(STAMP)

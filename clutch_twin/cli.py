@@ -42,6 +42,10 @@ def _run(args: argparse.Namespace) -> int:
     (out / "clutch_twin_config.yaml").write_text(cfg.params.to_yaml())
     (out / "clutch_twin_summary.json").write_text(json.dumps(result.as_dict(), indent=2, default=str) + "\n")
     print(result.format())
+    if args.plot:
+        from .plot.cli import plot_bag
+
+        print(f"plot: {plot_bag(out, args.plot if isinstance(args.plot, str) else None)}")
     return 0 if result.status == "done" else 1
 
 
@@ -61,6 +65,9 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--drive-topics", metavar="SPEC[,SPEC]", help="truth|sensors/pressure/<k> (piston "
                    "pressure), sensors/torque_speed/input or truth/joint_states:motor (drive speed), "
                    "truth/joint_states:brake (brake torque)")
+    p.add_argument("--plot", nargs="?", const=True, default=None, metavar="FILE",
+                   help="after the run, draw the bag (`clutch-twin plot`) into FILE "
+                        "(.png/.svg/.html; default OUT/plot.png) and print its path")
     p.set_defaults(func=_run)
 
 
@@ -73,6 +80,7 @@ _EXTERNAL = [
     ("clutch_twin.bag.info", "add_info_parser"),
     ("clutch_twin.bench.sweep", "add_sweep_parser"),
     ("clutch_twin.analysis.cli", "add_analyze_parser"),
+    ("clutch_twin.plot.cli", "add_plot_parser"),
 ]
 
 

@@ -148,3 +148,41 @@ def bench_topics(packs: Sequence[str]) -> list[TopicSpec]:
         TopicSpec("/clock", CLOCK_TYPE, None, "clock",
                   "simulated time, only in sim-time mode"),
     ]
+
+
+# --------------------------------------------------------------------------- names used by readers
+
+TRUTH_JOINTS = "truth/joint_states"
+"""Ground truth of every rotating part (one joint per inertia, one per pack)."""
+STATUS_TOPIC = "controller/status"
+TORQUE_SPEED_PREFIX = "sensors/torque_speed/"
+MOTOR_SPEED_COMMAND = "motor/speed_command"
+
+#: Per-pack topic patterns (``{k}`` = pack name) that tell which packs a bag holds.
+PER_PACK_PATTERNS: tuple[str, ...] = (
+    "valve/{k}/command", "actuator/{k}/command", "truth/pressure/{k}", "sensors/pressure/{k}",
+    "truth/temperature/{k}", "sensors/temperature/{k}", "truth/plates/{k}",
+    "truth/temperature_field/{k}", "sensors/clamp_load/{k}")
+
+
+def valve_command_topic(pack: str) -> str:
+    """``valve/<k>/command`` of pack ``pack``."""
+    return f"valve/{pack}/command"
+
+
+def actuator_command_topic(pack: str) -> str:
+    """``actuator/<k>/command`` (dry-clutch release actuator) of pack ``pack``."""
+    return f"actuator/{pack}/command"
+
+
+def packs_from_topics(names: Sequence[str] | dict) -> list[str]:
+    """Pack names found in relative topic ``names`` by :data:`PER_PACK_PATTERNS`, first seen first."""
+    regexes = [re.compile("^" + re.escape(p).replace(re.escape("{k}"), r"([a-z][a-z0-9_]*)") + "$")
+               for p in PER_PACK_PATTERNS]
+    found: list[str] = []
+    for name in names:
+        for rx in regexes:
+            m = rx.match(name)
+            if m and m.group(1) not in found:
+                found.append(m.group(1))
+    return found
