@@ -34,10 +34,11 @@ setup(
     ],
     # The ROS 2 client libraries come from the user's ROS 2 install, or from
     # PyPI via the `ros` extra / requirements files: never forced here.
-    install_requires=["numpy", "scipy", "rosbags>=0.10", "pyyaml", "matplotlib", "mcap", "tqdm"],
+    install_requires=["numpy", "scipy", "rosbags>=0.10", "pyyaml", "matplotlib", "mcap", "tqdm",
+                      "asammdf", "plotly"],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
-        "test": ["pytest", "mcap"],
+        "test": ["pytest", "mcap", "mcap-ros2-support"],
     },
     zip_safe=True,
     maintainer="clutch_twin developers",

@@ -81,6 +81,8 @@ _EXTERNAL = [
     ("clutch_twin.bench.sweep", "add_sweep_parser"),
     ("clutch_twin.analysis.cli", "add_analyze_parser"),
     ("clutch_twin.plot.cli", "add_plot_parser"),
+    ("clutch_twin.bag.export", "add_import_mdf_parser"),
+    ("clutch_twin.bag.export", "add_export_parser"),
 ]
 
 

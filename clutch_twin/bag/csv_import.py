@@ -191,22 +191,32 @@ def _unknown_keys(path: str, prefix: str, data: dict, allowed: Sequence[str]) ->
             raise CsvMapError(path, f"{prefix}{k}", f"unknown key (allowed: {', '.join(allowed)})")
 
 
-def load_map(map_path: str | Path) -> CsvMap:
-    """Read and validate a map YAML; raises :class:`CsvMapError`."""
+def read_map_yaml(map_path: str | Path) -> Any:
+    """The parsed YAML of a map file; :class:`CsvMapError` if unreadable or not YAML."""
     path = str(map_path)
     try:
         text = Path(map_path).read_text(encoding="utf-8")
     except OSError as exc:
         raise CsvMapError(path, "(file)", f"cannot read: {exc.strerror or exc}") from None
     try:
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else "(file)"
         raise CsvMapError(path, where, f"not valid YAML: {getattr(exc, 'problem', exc)}") from None
+
+
+def load_map(map_path: str | Path) -> CsvMap:
+    """Read and validate a map YAML; raises :class:`CsvMapError`."""
+    return parse_map(read_map_yaml(map_path), str(map_path))
+
+
+def parse_map(data: Any, path: str, *, section: str = "columns") -> CsvMap:
+    """Validate the map ``data`` read from ``path``; ``section`` names the signal mapping
+    (``columns`` for CSV, ``channels`` for MDF4 via :mod:`clutch_twin.bag.mdf4`)."""
     if not isinstance(data, dict):
-        raise CsvMapError(path, "(top level)", "must be a mapping with packs, time and columns")
-    _unknown_keys(path, "", data, ("packs", "csv", "time", "frame_id", "columns"))
+        raise CsvMapError(path, "(top level)", f"must be a mapping with packs, time and {section}")
+    _unknown_keys(path, "", data, ("packs", "csv", "time", "frame_id", section))
 
     packs_raw = data.get("packs")
     if packs_raw is None:
@@ -250,17 +260,17 @@ def load_map(map_path: str | Path) -> CsvMap:
     toff = _number(path, "time.offset", tmap.get("offset", 0.0))
     frame_id = _string(path, "frame_id", data.get("frame_id", ""))
 
-    cols_raw = data.get("columns")
+    cols_raw = data.get(section)
     if not isinstance(cols_raw, dict) or not cols_raw:
-        raise CsvMapError(path, "columns",
-                          "missing or empty (mapping of CSV column name to topic/field)")
+        raise CsvMapError(path, section,
+                          "missing or empty (mapping of signal name to topic/field)")
     types = {t.name: t.msgtype for t in bench_topics(packs)}
     truth_joints = truth_joint_names(packs)
     columns: list[ColumnMap] = []
     targets: dict[tuple[str, str | None, str], str] = {}
     sensor_joint: dict[str, str] = {}
     for name, spec in cols_raw.items():
-        key = f"columns.{name}"
+        key = f"{section}.{name}"
         name = str(name)
         if name == tcol:
             raise CsvMapError(path, key, "is the time column; it cannot also be a signal")
@@ -316,7 +326,7 @@ def load_map(map_path: str | Path) -> CsvMap:
             raise CsvMapError(path, f"{key}.joint", f"{topic} ({msgtype}) has no joints")
         target = (topic, joint, fld)
         if target in targets:
-            raise CsvMapError(path, key, f"same target as columns.{targets[target]} "
+            raise CsvMapError(path, key, f"same target as {section}.{targets[target]} "
                                          f"({topic}{' ' + joint if joint else ''} {fld})")
         targets[target] = name
         columns.append(ColumnMap(
