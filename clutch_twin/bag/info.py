@@ -9,22 +9,19 @@ with rosbags.
 from __future__ import annotations
 
 import argparse
-import sqlite3
-import struct
 import sys
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path, PurePath
 from typing import Any
 
-import numpy as np
 import yaml
 
 from clutch_twin.bag.reader import BagReadError, check_bag_path
+from clutch_twin.bag.storage import MAX_NS as _MAX_NS
+from clutch_twin.bag.storage import Span, add_span
+from clutch_twin.bag.storage import mcap_layout, sqlite3_layout
 
-_REC = struct.Struct("<BQ")
-_U32 = struct.Struct("<I")
-_MAX_NS = 2**63 - 1
 
 
 @dataclass
@@ -58,59 +55,15 @@ class BagInfo:
 
 # --------------------------------------------------------------------------- spans
 
-Span = list[int]  # [count, first_ns, last_ns]
-
-
-def _add(spans: dict[str, Span], topic: str, count: int, first: int, last: int) -> None:
-    span = spans.setdefault(topic, [0, _MAX_NS, -1])
-    span[0] += count
-    span[1] = min(span[1], first)
-    span[2] = max(span[2], last)
 
 
 def _mcap_spans(file: Path, spans: dict[str, Span]) -> bool:
-    from mcap.reader import make_reader
-
-    with file.open("rb") as f:
-        summary = make_reader(f).get_summary()
-        if summary is None:
-            return False
-        if not summary.chunk_indexes and (summary.statistics is None
-                                          or summary.statistics.message_count):
-            return False
-        topics = {cid: ch.topic for cid, ch in summary.channels.items()}
-        for index in summary.chunk_indexes:
-            if not index.message_index_offsets:
-                continue
-            start = min(index.message_index_offsets.values())
-            end = index.chunk_start_offset + index.chunk_length + index.message_index_length
-            f.seek(start)
-            block = f.read(end - start)
-            o = 0
-            while o + 15 <= len(block):
-                op, length = _REC.unpack_from(block, o)
-                if op == 0x07:
-                    (cid,) = struct.unpack_from("<H", block, o + 9)
-                    (size,) = _U32.unpack_from(block, o + 11)
-                    if size:
-                        times = np.frombuffer(block, dtype="<u8", count=size // 8,
-                                              offset=o + 15)[::2]
-                        _add(spans, topics[cid], len(times), int(times.min()), int(times.max()))
-                o += 9 + length
-    return True
+    return mcap_layout.message_spans(file, spans)
 
 
 def _sqlite_spans(file: Path, spans: dict[str, Span]) -> bool:
-    con = sqlite3.connect(f"file:{file}?mode=ro", uri=True)
-    try:
-        names = dict(con.execute("SELECT id, name FROM topics"))
-        for tid, count, first, last in con.execute(
-                "SELECT topic_id, COUNT(*), MIN(timestamp), MAX(timestamp) FROM messages "
-                "GROUP BY topic_id"):
-            _add(spans, names[tid], count, first, last)
-    finally:
-        con.close()
-    return True
+    return sqlite3_layout.message_spans(file, spans)
+
 
 
 def _scan_spans(reader: Any, spans: dict[str, Span]) -> None:
@@ -118,7 +71,7 @@ def _scan_spans(reader: Any, spans: dict[str, Span]) -> None:
     for conn, stamp, _ in reader.messages():
         per.setdefault(conn.topic, []).append(stamp)
     for topic, stamps in per.items():
-        _add(spans, topic, len(stamps), min(stamps), max(stamps))
+        add_span(spans, topic, len(stamps), min(stamps), max(stamps))
 
 
 # --------------------------------------------------------------------------- bag_info
@@ -126,27 +79,11 @@ def _scan_spans(reader: Any, spans: dict[str, Span]) -> None:
 def _embedded_version(file: Path) -> tuple[int | None, str | None]:
     """Metadata version and distro stored inside a single storage file, if any."""
     try:
-        if file.suffix == ".db3":
-            con = sqlite3.connect(f"file:{file}?mode=ro", uri=True)
-            try:
-                row = con.execute("SELECT metadata_version, metadata FROM metadata "
-                                  "ORDER BY id DESC LIMIT 1").fetchone()
-            finally:
-                con.close()
-            if row is None:
-                return None, None
-            meta = yaml.safe_load(row[1]) or {}
-            return int(row[0]), meta.get("ros_distro")
-        from mcap.reader import make_reader
-
-        with file.open("rb") as f:
-            for record in make_reader(f).iter_metadata():
-                if record.name == "rosbag2" and "serialized_metadata" in record.metadata:
-                    meta = yaml.safe_load(record.metadata["serialized_metadata"]) or {}
-                    return meta.get("version"), meta.get("ros_distro")
+        layout = sqlite3_layout if file.suffix == ".db3" else mcap_layout
+        return layout.embedded_version(file)
     except Exception:  # an old or foreign file: the version is simply unknown
         return None, None
-    return None, None
+
 
 
 def bag_info(path: Path | str) -> BagInfo:
