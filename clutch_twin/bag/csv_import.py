@@ -49,9 +49,12 @@ from clutch_twin.bag.topics import (
     FLOAT64_TYPE,
     FLUID_PRESSURE_TYPE,
     JOINT_STATE_TYPE,
+    SHAFT_JOINTS,
     TEMPERATURE_TYPE,
+    TRUTH_JOINTS,
     bench_topics,
     full_name,
+    torque_speed_topic,
     truth_joint_names,
 )
 from clutch_twin.bag.writer import BagWriter
@@ -71,10 +74,7 @@ FIELDS: dict[str, tuple[str, ...]] = {
 }
 
 #: Default joint name of the single-joint torque/speed sensor topics.
-SENSOR_JOINTS: dict[str, str] = {
-    "sensors/torque_speed/input": "input_shaft",
-    "sensors/torque_speed/output": "output_shaft",
-}
+SENSOR_JOINTS: dict[str, str] = {torque_speed_topic(side): j for side, j in SHAFT_JOINTS.items()}
 
 _DELIMITERS = (",", ";", "\t")
 
@@ -136,7 +136,7 @@ class CsvMap:
 
     def topic_joints(self, topic: str) -> list[str]:
         """Joint names of JointState topic ``topic`` in the imported messages."""
-        if topic == "truth/joint_states":
+        if topic == TRUTH_JOINTS:
             return truth_joint_names(self.packs)
         names = [c.joint for c in self.columns if c.topic == topic and c.joint is not None]
         return [names[0]] if names else [SENSOR_JOINTS.get(topic, topic.rsplit("/", 1)[-1])]
@@ -306,7 +306,7 @@ def parse_map(data: Any, path: str, *, section: str = "columns") -> CsvMap:
                               f"one of {', '.join(allowed)}")
         joint: str | None = None
         if msgtype == JOINT_STATE_TYPE:
-            if topic == "truth/joint_states":
+            if topic == TRUTH_JOINTS:
                 if "joint" not in spec:
                     raise CsvMapError(path, f"{key}.joint",
                                       f"missing: one of {', '.join(truth_joints)}")

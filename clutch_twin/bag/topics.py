@@ -186,3 +186,25 @@ def packs_from_topics(names: Sequence[str] | dict) -> list[str]:
             if m and m.group(1) not in found:
                 found.append(m.group(1))
     return found
+
+
+SOURCES: tuple[str, ...] = ("truth", "sensors")
+"""Where a per-pack signal comes from: the model's truth or the bench's sensors."""
+SHAFT_JOINTS: dict[str, str] = {"input": "input_shaft", "output": "output_shaft"}
+"""Torque/speed sensor side → the joint it measures (``sensors/torque_speed/<side>``)."""
+VALVE_COMMAND_RE = re.compile(r"^valve/([^/]+)/command$")
+
+
+def pressure_topic(pack: str, source: str = "truth") -> str:
+    """``truth|sensors/pressure/<k>``."""
+    return f"{source}/pressure/{pack}"
+
+
+def temperature_topic(pack: str, source: str = "truth") -> str:
+    """``truth|sensors/temperature/<k>``."""
+    return f"{source}/temperature/{pack}"
+
+
+def torque_speed_topic(side: str) -> str:
+    """``sensors/torque_speed/<side>`` (``input`` or ``output``)."""
+    return f"{TORQUE_SPEED_PREFIX}{side}"
