@@ -38,7 +38,7 @@ def _run(args: argparse.Namespace) -> int:
     elif args.drive_topics:
         raise ConfigError("--drive-topics", "--drive-from", "--drive-topics needs --drive-from BAG")
     result = run_program(cfg, program, out, storage=args.storage, seed=args.seed, force=args.force,
-                         max_duration=args.max_duration, drive=drive)
+                         max_duration=args.max_duration, drive=drive, progress_bar=not args.quiet)
     (out / "clutch_twin_config.yaml").write_text(cfg.params.to_yaml())
     (out / "clutch_twin_summary.json").write_text(json.dumps(result.as_dict(), indent=2, default=str) + "\n")
     print(result.format())
@@ -68,6 +68,8 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plot", nargs="?", const=True, default=None, metavar="FILE",
                    help="after the run, draw the bag (`clutch-twin plot`) into FILE "
                         "(.png/.svg/.html; default OUT/plot.png) and print its path")
+    p.add_argument("--quiet", action="store_true", help="no progress bar (it shows on a terminal "
+                   "only, once a run has taken 2 s)")
     p.set_defaults(func=_run)
 
 

@@ -50,13 +50,17 @@ class _Silent:
 
 
 def progress(iterable: Iterable[T] | None = None, *, total: float | None = None, desc: str = "",
-             unit: str = "it", quiet: bool = False) -> Any:
-    """A tqdm bar over ``iterable`` (or a manual one of ``total`` units), or a silent stand-in."""
+             unit: str = "it", quiet: bool = False, delay: float = 0.0) -> Any:
+    """A tqdm bar over ``iterable`` (or a manual one of ``total`` units), or a silent stand-in.
+
+    ``delay`` [s]: the bar appears only once the work has taken that long
+    (short work stays silent).
+    """
     if enabled(quiet):
         try:
             from tqdm import tqdm
         except ImportError:
             return _Silent(iterable)
         return tqdm(iterable, total=total, desc=desc, unit=unit, file=sys.stderr,
-                    dynamic_ncols=True, leave=False)
+                    dynamic_ncols=True, leave=False, delay=delay)
     return _Silent(iterable)

@@ -99,6 +99,7 @@ def add_import_csv_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap",
                    help="rosbag2 storage plugin (default mcap)")
     p.add_argument("--force", action="store_true", help="replace DIR if it exists")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=run_import_csv)
     return p
 
@@ -110,7 +111,8 @@ def run_import_csv(args: argparse.Namespace) -> int:
 
     prog = "clutch-twin import-csv"
     try:
-        summary = import_csv(args.file, args.map, args.out, storage=args.storage, force=args.force)
+        summary = import_csv(args.file, args.map, args.out, storage=args.storage, force=args.force,
+                             quiet=args.quiet)
     except (CsvImportError, BagError) as exc:
         return _error(prog, exc)
     except OSError as exc:

@@ -58,6 +58,7 @@ from clutch_twin.bag.topics import (
     truth_joint_names,
 )
 from clutch_twin.bag.writer import BagWriter
+from clutch_twin.progress import progress
 
 TIME_UNITS: dict[str, float] = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 """Factor from each accepted time unit to seconds."""
@@ -499,19 +500,22 @@ def _block_encoder(topic: str, msgtype: str, cmap: CsvMap, cols: list[ColumnMap]
 
 def _write_rows(write: Callable[[Any, int, bytes], None],
                 sinks: list[tuple[Any, Callable[[list[int], int, int], list[bytes]]]],
-                stamps: list[int], n: int) -> None:
+                stamps: list[int], n: int, quiet: bool = False) -> None:
     """Encode block by block and write row by row, so the bag is in time order."""
+    bar = progress(total=n, desc="import-csv", unit="row", quiet=quiet, delay=1.0)
     for lo in range(0, n, _BLOCK):
+        bar.update(min(_BLOCK, n - lo))
         hi = min(n, lo + _BLOCK)
         st = stamps[lo:hi]
         blocks = [(h, encode(st, lo, hi)) for h, encode in sinks]
         for j, s in enumerate(st):
             for h, blk in blocks:
                 write(h, s, blk[j])
+    bar.close()
 
 
 def import_csv(csv_path: str | Path, map_path: str | Path, out: str | Path, storage: str = "mcap",
-               force: bool = False) -> ImportSummary:
+               force: bool = False, quiet: bool = False) -> ImportSummary:
     """Convert a bench DAQ CSV export into a bag at ``out`` (see module docstring).
 
     Raises :class:`CsvImportError`/:class:`CsvMapError` for bad input (nothing
@@ -570,7 +574,7 @@ def import_csv(csv_path: str | Path, map_path: str | Path, out: str | Path, stor
         gc_was_enabled = gc.isenabled()
         gc.disable()
         try:
-            _write_rows(write, sinks, stamp_list, n)
+            _write_rows(write, sinks, stamp_list, n, quiet)
         finally:
             if gc_was_enabled:
                 gc.enable()

@@ -279,7 +279,8 @@ def import_mdf(mdf_path: str | Path, map_path: str | Path, out: str | Path,
         gc_was = gc.isenabled()
         gc.disable()
         try:
-            with progress(total=len(order), desc="import-mdf", unit="msg", quiet=quiet) as bar:
+            with progress(total=len(order), desc="import-mdf", unit="msg", quiet=quiet,
+                          delay=1.0) as bar:
                 for lo in range(0, len(order), 20000):
                     for k in order[lo:lo + 20000].tolist():
                         i = int(which[k])

@@ -15,6 +15,7 @@ from typing import Any
 
 from ..bag.writer import BagWriter
 from ..programs.executor import Commands, ProgramExecutor
+from ..progress import progress
 from ..programs.schema import Program
 from .config_model import BenchConfig
 from .devices import BenchDevices
@@ -79,8 +80,12 @@ def _initial_commands(cfg: BenchConfig) -> Commands:
 
 def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, storage: str = "mcap",
                 seed: int = 0, force: bool = False, max_duration: float = 3600.0,
-                devices: BenchDevices | None = None, drive: DriveTraces | None = None) -> RunResult:
+                devices: BenchDevices | None = None, drive: DriveTraces | None = None,
+                progress_bar: bool = False) -> RunResult:
     """Run ``program`` on the in-process bench; write a bag to ``out`` (None: no bag).
+
+    ``progress_bar``: show simulated seconds on a terminal once the run has
+    taken 2 s of wall time (:func:`clutch_twin.progress.progress`).
 
     The bag is written into a temporary directory and moved to ``out`` only
     when complete; an existing ``out`` is kept unless ``force``.
@@ -115,6 +120,9 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
     max_temp: dict[str, float] = dict(dev.truth.temperature)
     pack_cols = [(k, 4 + i, efforts[k].append) for i, k in enumerate(packs)]
     n = 0
+    bar = progress(total=None, desc=f"run {program.name}", unit="s simulated",
+                   quiet=not progress_bar, delay=2.0)
+    bar_every = max(1, int(round(0.1 / period)))
     try:
         ex.start(0.0)
         cmds = ex.update(dev.measurements())
@@ -137,6 +145,8 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
             # -- bench side: one device period
             dev.step(cmds)
             n += 1
+            if n % bar_every == 0:
+                bar.update(bar_every * period)
             tr = dev.truth
             if not dev.estopped:
                 reason = dev.interlock()
@@ -169,6 +179,8 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
         if writer is not None:
             writer.abort()
         raise
+    finally:
+        bar.close()
     t0 = dev.t - n * period
     st = ex.status
     for k in packs:
