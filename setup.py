@@ -38,7 +38,7 @@ setup(
                       "asammdf", "plotly"],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
-        "test": ["pytest", "mcap", "mcap-ros2-support"],
+        "test": ["pytest", "mcap", "mcap-ros2-support", "jsonschema"],
     },
     zip_safe=True,
     maintainer="clutch_twin developers",

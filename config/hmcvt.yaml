@@ -4,7 +4,11 @@
 # usable unchanged by its node (`--ros-args --params-file config/hmcvt.yaml`).
 # SI units (rad/s, N·m, Pa, m, kg·m²); temperatures in °C.
 #
-# Calibration (how the [FITTED] values were found; pinned in test/test_calibration.py):
+# Calibration (how the [FITTED] values were found; pinned by the calibration tests at the top
+# of test/test_bench_run.py: test_peak_friction_torque_matches_the_hmcvt_study,
+# test_peak_at_4_mpa_does_not_depend_on_the_slipping_coefficient,
+# test_friction_torque_rises_0_2_s_after_the_valve_command,
+# test_cli_run_with_3_mpa_gives_the_calibration_peak_in_the_bag):
 #   targets (HMCVT study, pack k1, program engage.yaml): peak friction torque 954 N·m at
 #   3 MPa and 1352 N·m at 4 MPa, the same at 4 MPa for mu_slip 0.04/0.08/0.12, torque
 #   rising 0.20 s after the valve command.

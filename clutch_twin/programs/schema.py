@@ -41,7 +41,7 @@ from __future__ import annotations
 import difflib
 import math
 import re
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any, Sequence, Union
 
@@ -49,7 +49,7 @@ from clutch_twin.config import LocatedError, read_yaml_file
 
 __all__ = [
     "ProgramError", "Program", "Limits", "Step", "StepCommands", "Ramp", "Wait",
-    "Condition", "CONDITIONS", "load_program", "parse_program",
+    "Condition", "CONDITIONS", "Key", "SECTIONS", "load_program", "parse_program",
 ]
 
 _PACK_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
@@ -61,6 +61,36 @@ class ProgramError(LocatedError):
     ``file`` names the program file, ``key`` the key path
     (``steps[2].wait.until.slip_below.pack``) and ``reason`` the problem.
     """
+
+
+@dataclass(frozen=True)
+class Key:
+    """What one program key accepts; the parser and the JSON Schema
+    (:mod:`clutch_twin.programs.json_schema`) both read it, so a key is declared once.
+
+    ``kind``: ``number``, ``time`` (s, >= 0; > 0 with ``lo_exclusive``), ``string``,
+    ``choice`` (one of ``choices``), ``setpoint`` (a number or ``{ramp_to, duration}``),
+    ``per_pack`` (mapping pack name → setpoint), or ``section`` (a mapping described by
+    ``SECTIONS[section]``) / ``list`` (a list of such mappings).  ``unit`` as in the
+    messages; ``lo``/``hi`` bounds; ``nullable``: ``null`` means "not set".
+    """
+
+    kind: str
+    doc: str = ""
+    unit: str = "-"
+    lo: float | None = None
+    hi: float | None = None
+    lo_exclusive: bool = False
+    required: bool = False
+    nullable: bool = False
+    default: Any = None
+    choices: tuple[str, ...] = ()
+    section: str = ""
+
+
+def key(kind: str, doc: str = "", **kw: Any) -> dict[str, Key]:
+    """Dataclass-field metadata declaring a program key (see :class:`Key`)."""
+    return {"key": Key(kind, doc, **kw)}
 
 
 @dataclass(frozen=True)
@@ -82,10 +112,15 @@ class StepCommands:
     ``motor_torque_limit`` [N·m], ``brake_current`` [A].
     """
 
-    valve: dict[str, Setpoint] = field(default_factory=dict)
-    motor_speed: Setpoint | None = None
-    motor_torque_limit: float | None = None
-    brake_current: Setpoint | None = None
+    valve: dict[str, Setpoint] = field(default_factory=dict, metadata=key(
+        "per_pack", "valve command per pack, 0 = drained .. 1 = full line pressure", lo=0.0,
+        hi=1.0))
+    motor_speed: Setpoint | None = field(default=None, metadata=key(
+        "setpoint", "drive speed set-point", unit="rad/s"))
+    motor_torque_limit: float | None = field(default=None, metadata=key(
+        "number", "drive torque limit", unit="N·m", lo=0.0))
+    brake_current: Setpoint | None = field(default=None, metadata=key(
+        "setpoint", "powder-brake excitation current", unit="A", lo=0.0))
 
 
 # condition name -> (quantity, above, subject key, unit)
@@ -170,9 +205,15 @@ class Limits:
     longer than this.
     """
 
-    max_plate_temperature: float | None = None
-    max_slip_time: float | None = None
-    lock_threshold: float = 1.0
+    max_plate_temperature: float | None = field(default=None, metadata=key(
+        "number", "abort above this measured plate temperature (null = no limit)", unit="°C",
+        lo=-273.15, lo_exclusive=True, nullable=True))
+    max_slip_time: float | None = field(default=None, metadata=key(
+        "time", "abort when a commanded pack slips longer than this (null = no limit)",
+        lo_exclusive=True, nullable=True))
+    lock_threshold: float = field(default=1.0, metadata=key(
+        "number", "|slip| at or below counts as locked", unit="rad/s", lo=0.0,
+        lo_exclusive=True, default=1.0))
 
 
 @dataclass(frozen=True)
@@ -195,6 +236,45 @@ class Program:
             if until is not None and CONDITIONS[until.kind][2] == "pack":
                 used.add(until.subject)
         return used
+
+
+# --------------------------------------------------------------------------- the key table
+
+def _keys_of(cls: type) -> dict[str, Key]:
+    return {f.name: f.metadata["key"] for f in fields(cls)}
+
+
+#: Every mapping of a program file and its keys: the one definition the parser and the
+#: JSON Schema read.  ``set`` and ``limits`` come from the fields of :class:`StepCommands`
+#: and :class:`Limits` (a new command is one field there); conditions from :data:`CONDITIONS`.
+SECTIONS: dict[str, dict[str, Key]] = {
+    "program": {
+        "name": Key("string", "program name", required=True),
+        "description": Key("string", "free text", default=""),
+        "limits": Key("section", "safety limits checked while the program runs",
+                      section="limits"),
+        "steps": Key("list", "the steps, run in order", required=True, section="step"),
+    },
+    "limits": _keys_of(Limits),
+    "step": {
+        "name": Key("string", "step name (default: step <index>)"),
+        "set": Key("section", "commands applied at step start", section="set"),
+        "wait": Key("section", "when the step ends (absent: at once)", section="wait"),
+    },
+    "set": _keys_of(StepCommands),
+    "wait": {
+        "time": Key("time", "end after this time"),
+        "until": Key("section", "end when this condition holds", section="until"),
+        "timeout": Key("time", "from step start; null/absent = no timeout", lo_exclusive=True,
+                       nullable=True),
+        "on_timeout": Key("choice", "abort the program or go on to the next step",
+                          choices=("abort", "continue"), default="abort"),
+    },
+    "ramp": {
+        "ramp_to": Key("number", "value at the end of the ramp", required=True),
+        "duration": Key("time", "ramp duration", required=True),
+    },
+}
 
 
 # --------------------------------------------------------------------------- validation
@@ -263,11 +343,38 @@ class _Parser:
 
     # ---- program parts
 
+    def section(self, value: Any, key: str, name: str) -> dict[str, Any]:
+        """``value`` checked as the mapping ``SECTIONS[name]`` (keys only)."""
+        keys = SECTIONS[name]
+        return self.mapping(value, key, tuple(keys), required=tuple(k for k, v in keys.items()
+                                                                    if v.required))
+
+    def value(self, spec: Key, value: Any, key: str) -> Any:
+        """A ``number``/``time``/``setpoint``/``per_pack`` value as ``spec`` declares it."""
+        if spec.nullable and value is None:
+            return None
+        if spec.kind == "number":
+            return self.number(value, key, spec.unit, lo=spec.lo, hi=spec.hi,
+                               lo_exclusive=spec.lo_exclusive)
+        if spec.kind == "time":
+            return self.time(value, key, positive=spec.lo_exclusive)
+        if spec.kind == "setpoint":
+            return self.setpoint(value, key, spec.unit, lo=spec.lo, hi=spec.hi)
+        if spec.kind == "per_pack":
+            if not isinstance(value, dict):
+                raise self.error(key, f"expected a mapping of pack: command, got {_show(value)}")
+            out: dict[str, Setpoint] = {}
+            for pack, v in value.items():
+                pkey = self.join(key, str(pack))
+                self.pack(pack, pkey)
+                out[pack] = self.setpoint(v, pkey, spec.unit, lo=spec.lo, hi=spec.hi)
+            return out
+        raise AssertionError(f"no generic parser for kind {spec.kind!r}")
+
     def program(self, data: Any) -> Program:
         if data is None:
             raise self.error("<top level>", "empty program")
-        top = self.mapping(data, "", ("name", "description", "limits", "steps"),
-                           required=("name", "steps"))
+        top = self.section(data, "", "program")
         name = self.string(top["name"], "name")
         if not name.strip():
             raise self.error("name", "must not be empty")
@@ -282,20 +389,12 @@ class _Parser:
         return Program(name, description, limits, steps, self.file)
 
     def limits(self, data: Any, key: str) -> Limits:
-        d = self.mapping(data, key, ("max_plate_temperature", "max_slip_time", "lock_threshold"))
-        temp = d.get("max_plate_temperature")
-        slip = d.get("max_slip_time")
-        return Limits(
-            max_plate_temperature=None if temp is None else self.number(
-                temp, self.join(key, "max_plate_temperature"), "°C", lo=-273.15, lo_exclusive=True),
-            max_slip_time=None if slip is None else self.time(
-                slip, self.join(key, "max_slip_time"), positive=True),
-            lock_threshold=self.number(d.get("lock_threshold", 1.0), self.join(key, "lock_threshold"),
-                                       "rad/s", lo=0.0, lo_exclusive=True),
-        )
+        d = self.section(data, key, "limits")
+        return Limits(**{name: self.value(spec, d[name], self.join(key, name))
+                         for name, spec in SECTIONS["limits"].items() if name in d})
 
     def step(self, data: Any, key: str, index: int) -> Step:
-        d = self.mapping(data, key, ("name", "set", "wait"))
+        d = self.section(data, key, "step")
         name = self.string(d["name"], self.join(key, "name")) if "name" in d else f"step {index}"
         commands = self.commands(d["set"], self.join(key, "set")) if "set" in d else StepCommands()
         wait = self.wait(d["wait"], self.join(key, "wait")) if "wait" in d else None
@@ -304,7 +403,7 @@ class _Parser:
     def setpoint(self, value: Any, key: str, unit: str, *, lo: float | None = None,
                  hi: float | None = None) -> Setpoint:
         if isinstance(value, dict):
-            d = self.mapping(value, key, ("ramp_to", "duration"), required=("ramp_to", "duration"))
+            d = self.section(value, key, "ramp")
             return Ramp(self.number(d["ramp_to"], self.join(key, "ramp_to"), unit, lo=lo, hi=hi),
                         self.time(d["duration"], self.join(key, "duration")))
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -313,28 +412,12 @@ class _Parser:
         return self.number(value, key, unit, lo=lo, hi=hi)
 
     def commands(self, data: Any, key: str) -> StepCommands:
-        d = self.mapping(data, key, ("valve", "motor_speed", "motor_torque_limit", "brake_current"))
-        valve: dict[str, Setpoint] = {}
-        if "valve" in d:
-            vkey = self.join(key, "valve")
-            v = d["valve"]
-            if not isinstance(v, dict):
-                raise self.error(vkey, f"expected a mapping of pack: command, got {_show(v)}")
-            for pack, value in v.items():
-                pkey = self.join(vkey, str(pack))
-                self.pack(pack, pkey)
-                valve[pack] = self.setpoint(value, pkey, "-", lo=0.0, hi=1.0)
-        motor_speed = (self.setpoint(d["motor_speed"], self.join(key, "motor_speed"), "rad/s")
-                       if "motor_speed" in d else None)
-        torque_limit = (self.number(d["motor_torque_limit"], self.join(key, "motor_torque_limit"),
-                                    "N·m", lo=0.0)
-                        if "motor_torque_limit" in d else None)
-        brake = (self.setpoint(d["brake_current"], self.join(key, "brake_current"), "A", lo=0.0)
-                 if "brake_current" in d else None)
-        return StepCommands(valve, motor_speed, torque_limit, brake)
+        d = self.section(data, key, "set")
+        return StepCommands(**{name: self.value(spec, d[name], self.join(key, name))
+                               for name, spec in SECTIONS["set"].items() if name in d})
 
     def wait(self, data: Any, key: str) -> Wait:
-        d = self.mapping(data, key, ("time", "until", "timeout", "on_timeout"))
+        d = self.section(data, key, "wait")
         if "time" in d and "until" in d:
             raise self.error(key, "give either time or until, not both")
         if "time" in d:
