@@ -28,7 +28,10 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
-        (f"share/{PACKAGE}/config/programs", glob("config/programs/*.yaml")),
+        (f"share/{PACKAGE}/config/programs", glob("config/programs/*.yaml")
+         + glob("config/programs/*.json")),
+        (f"share/{PACKAGE}/config/foxglove", glob("config/foxglove/*.json")),
+        (f"share/{PACKAGE}/config/plotjuggler", glob("config/plotjuggler/*.xml")),
         (f"share/{PACKAGE}/config/csv_maps", glob("config/csv_maps/*")),
         (f"share/{PACKAGE}/config/compare", glob("config/compare/*.yaml")),
     ],
