@@ -38,7 +38,7 @@ setup(
     # The ROS 2 client libraries come from the user's ROS 2 install, or from
     # PyPI via the `ros` extra / requirements files: never forced here.
     install_requires=["numpy", "scipy", "rosbags>=0.10", "pyyaml", "matplotlib", "mcap", "tqdm",
-                      "asammdf", "plotly"],
+                      "asammdf", "plotly", "lz4", 'backports.zstd; python_version < "3.14"'],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
         "test": ["pytest", "mcap", "mcap-ros2-support", "jsonschema"],
