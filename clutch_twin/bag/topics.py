@@ -157,6 +157,8 @@ TRUTH_JOINTS = "truth/joint_states"
 STATUS_TOPIC = "controller/status"
 TORQUE_SPEED_PREFIX = "sensors/torque_speed/"
 MOTOR_SPEED_COMMAND = "motor/speed_command"
+INTERNAL_PREFIX = "internal/"
+"""Wiring between device nodes in the DDS bench (not part of the §3 contract)."""
 
 #: Per-pack topic patterns (``{k}`` = pack name) that tell which packs a bag holds.
 PER_PACK_PATTERNS: tuple[str, ...] = (

@@ -238,7 +238,9 @@ def build_figure(bag: str | Path, signals: Sequence[str] | None = None,
         consumed |= {f"truth/pressure/{k}", f"sensors/pressure/{k}", f"truth/temperature/{k}",
                      f"sensors/temperature/{k}", T.valve_command_topic(k),
                      T.actuator_command_topic(k)}
-    others = [t for t in data if t not in consumed] if not signals else extra_topics
+    # internal/* is the wiring between device nodes (README), not a bench signal
+    others = ([t for t in data if t not in consumed and not t.startswith(T.INTERNAL_PREFIX)]
+              if not signals else extra_topics)
     for topic in others:
         if topic in standard and topic not in extra_topics:
             continue
@@ -261,8 +263,10 @@ def build_figure(bag: str | Path, signals: Sequence[str] | None = None,
             if td is not None and len(td):
                 cmd = (tt(td), td.fields["data"])
                 break
-        phases[k] = shift_phases(tt(truth), _joint_col(truth, k, "velocity"),
-                                 _joint_col(truth, k, "effort"), cmd, lock_threshold)
+        bands = shift_phases(tt(truth), _joint_col(truth, k, "velocity"),
+                             _joint_col(truth, k, "effort"), cmd, lock_threshold)
+        if bands:
+            phases[k] = bands
     bench = _bench_name(path)
     program = _bag_program_name(path, status)
     title = " — ".join(x for x in (f"bench {bench}" if bench else "",
