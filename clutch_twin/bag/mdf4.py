@@ -58,7 +58,7 @@ from clutch_twin.bag.csv_import import (
     parse_map,
     read_map_yaml,
 )
-from clutch_twin.bag.topics import full_name
+from clutch_twin.bag.topics import NAMESPACE, full_name
 from clutch_twin.bag.writer import BagWriter
 from clutch_twin.progress import progress
 
@@ -314,7 +314,7 @@ def bag_channels(bag: str | Path, topics: Sequence[str] | None = None) -> list[C
     from clutch_twin.bag.reader import read_topics
 
     data = read_topics(bag, topics)
-    ns = "/bench/"
+    ns = "/" + NAMESPACE.strip("/") + "/"
     out: list[Channel] = []
     for key, td in data.items():
         rel = td.topic[len(ns):] if td.topic.startswith(ns) else td.topic.lstrip("/")

@@ -9,9 +9,15 @@ from pathlib import Path
 from typing import Sequence
 
 import numpy as np
-import yaml
 
 from clutch_twin.bag import metrics as mx
+from clutch_twin.bag.compare.bags import (
+    Bag,
+    SENSOR_PRESSURE_PREFIX,
+    SENSOR_TEMPERATURE_PREFIX,
+    TRUTH_PRESSURE_PREFIX,
+    TRUTH_TEMPERATURE_PREFIX,
+)
 from clutch_twin.bag.compare.results import (
     Check,
     ClutchMetric,
@@ -33,8 +39,6 @@ from clutch_twin.bag.compare.spec import (
     default_unit,
     topic_type,
 )
-from clutch_twin.bag.reader import BagReadError, TopicData, read_topics
-from clutch_twin.progress import progress
 from clutch_twin.bag.topics import (
     FIXED_JOINTS,
     SHAFT_JOINTS,
@@ -48,137 +52,12 @@ from clutch_twin.bag.topics import (
     temperature_topic,
     torque_speed_topic,
 )
-
-# --------------------------------------------------------------------------- bag access
-
-_TRUTH_PRESSURE = pressure_topic("", "truth")
-_SENSOR_PRESSURE = pressure_topic("", "sensors")
-_TRUTH_TEMPERATURE = temperature_topic("", "truth")
-_SENSOR_TEMPERATURE = temperature_topic("", "sensors")
-"""Topic prefixes of the per-pack pressure and temperature topics."""
-
-
-class _Bag:
-    """Lazy access to one bag's topics (relative names)."""
-
-    def __init__(self, path: str | Path, namespace: str) -> None:
-        self.path = str(path)
-        self.namespace = namespace
-        if not Path(path).exists():
-            raise CompareError(f"{self.path}: bag not found")
-        self.topics = _list_topics(self.path, namespace)
-        self.data: dict[str, TopicData] = {}
-
-    def has(self, topic: str) -> bool:
-        return topic in self.topics
-
-    def load(self, topics: Sequence[str]) -> None:
-        want = [t for t in dict.fromkeys(topics) if t not in self.data and t in self.topics]
-        if not want:
-            return
-        full = {full_name(t, self.namespace): t for t in want}
-        try:
-            got = read_topics(self.path, topics=list(full))
-        except BagReadError as exc:
-            raise CompareError(f"{self.path}: cannot read bag: {exc}") from None
-        for name, td in got.items():
-            self.data[full.get(name, name)] = td
-
-    def joints(self, topic: str) -> list[str]:
-        """Joint names of a JointState topic (loads it)."""
-        self.load([topic])
-        td = self.data.get(topic)
-        return list(td.names) if td is not None and td.names is not None else []
-
-    def finite(self, topic: str, fld: str, joint: str | None) -> bool:
-        """Whether ``fld`` (of ``joint``) has any finite sample in the bag."""
-        if topic not in self.topics:
-            return False
-        self.load([topic])
-        td = self.data[topic]
-        y = td.fields.get(fld)
-        if y is None:
-            return False
-        if y.ndim == 2:
-            names = list(td.names or [])
-            if joint not in names:
-                return False
-            y = y[:, names.index(joint)]
-        return bool(np.any(np.isfinite(y)))
-
-    def series(self, topic: str, fld: str, joint: str | None,
-               what: str) -> tuple[np.ndarray, np.ndarray]:
-        """``(t, y)`` of one field, sorted by header stamp; raises :class:`CompareError`."""
-        if topic not in self.topics:
-            raise CompareError(f"{self.path}: {what}: topic {full_name(topic, self.namespace)} "
-                               "is not in the bag")
-        self.load([topic])
-        td = self.data[topic]
-        if fld not in td.fields:
-            raise CompareError(f"{self.path}: {what}: {topic} has no field {fld!r} "
-                               f"(fields: {', '.join(td.fields)})")
-        y = np.asarray(td.fields[fld], dtype=np.float64)
-        if y.ndim == 2:
-            names = list(td.names or [])
-            if joint is None:
-                if y.shape[1] != 1:
-                    raise CompareError(f"{self.path}: {what}: {topic} has joints {names}; name one")
-                col = 0
-            elif joint in names:
-                col = names.index(joint)
-            else:
-                raise CompareError(f"{self.path}: {what}: joint {joint!r} not in {topic} "
-                                   f"(joints: {', '.join(names)})")
-            y = y[:, col]
-        t = np.asarray(td.t, dtype=np.float64)
-        if t.size < 2:
-            raise CompareError(f"{self.path}: {what}: {topic} has {t.size} message(s); need >= 2")
-        if np.any(np.diff(t) < 0.0):
-            order = np.argsort(t, kind="stable")
-            t, y = t[order], y[order]
-        return t, y
-
-
-def _metadata_topics(meta: Path) -> dict[str, str] | None:
-    """Topic → type from a bag's metadata.yaml (fast C YAML loader), None if not usable."""
-    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
-    try:
-        data = yaml.load(meta.read_text(encoding="utf-8"), Loader=loader)
-        entries = data["rosbag2_bagfile_information"]["topics_with_message_count"]
-        return {str(e["topic_metadata"]["name"]): str(e["topic_metadata"]["type"])
-                for e in entries or []}
-    except (OSError, UnicodeDecodeError, yaml.YAMLError, KeyError, TypeError):
-        return None
-
-
-def _list_topics(path: str, namespace: str) -> dict[str, str]:
-    """Relative topic name → message type of every topic under ``namespace``.
-
-    Read from metadata.yaml for bag directories (cheap); single files and
-    metadata this cannot parse go through rosbags.
-    """
-    p = Path(path)
-    raw = None
-    if p.is_dir():
-        if not (p / "metadata.yaml").exists():
-            raise CompareError(f"{path}: not a readable rosbag2 bag: metadata.yaml is missing")
-        raw = _metadata_topics(p / "metadata.yaml")
-    if raw is None:
-        from rosbags.highlevel import AnyReader
-
-        from clutch_twin.bag.writer import default_typestore
-        try:
-            with AnyReader([p], default_typestore=default_typestore()) as r:
-                raw = {c.topic: c.msgtype for c in r.connections}
-        except Exception as exc:  # rosbags raises several unrelated types for bad bags
-            raise CompareError(f"{path}: cannot open bag: {' '.join(str(exc).split())}") from None
-    ns = "/" + namespace.strip("/") + "/"
-    return {name[len(ns):]: msgtype for name, msgtype in raw.items() if name.startswith(ns)}
+from clutch_twin.progress import progress
 
 
 # --------------------------------------------------------------------------- defaults
 
-def _packs_of(bag: _Bag) -> list[str]:
+def _packs_of(bag: Bag) -> list[str]:
     found: list[str] = []
     if bag.has(TRUTH_JOINTS):
         found += [j for j in bag.joints(TRUTH_JOINTS) if j not in FIXED_JOINTS]
@@ -186,7 +65,7 @@ def _packs_of(bag: _Bag) -> list[str]:
     return list(dict.fromkeys(found))
 
 
-def default_signals(ref: _Bag, cand: _Bag) -> tuple[list[SignalSpec], list[str]]:
+def default_signals(ref: Bag, cand: Bag) -> tuple[list[SignalSpec], list[str]]:
     """The default signals both bags carry, and notes on those skipped."""
     notes: list[str] = []
     packs = [k for k in _packs_of(ref) if k in set(_packs_of(cand))]
@@ -259,7 +138,7 @@ def _event_time(t: np.ndarray, y: np.ndarray, ev: EventSpec) -> float | None:
     return mx.first_crossing(t, y, ev.threshold, direction=ev.kind, interpolate_time=not step)
 
 
-def _default_event(ref: _Bag, cand: _Bag) -> EventSpec:
+def _default_event(ref: Bag, cand: Bag) -> EventSpec:
     """The earliest valve-command rising edge (through 0.5) of the reference, on a valve
     topic both bags have."""
     topics = [t for t in sorted(ref.topics)
@@ -281,16 +160,16 @@ def _default_event(ref: _Bag, cand: _Bag) -> EventSpec:
     return EventSpec(topic=best[1], field="data", kind="rising", threshold=0.5)
 
 
-def _prefetch(spec: CompareSpec, ref: _Bag, cand: _Bag) -> list[str]:
+def _prefetch(spec: CompareSpec, ref: Bag, cand: Bag) -> list[str]:
     """Topics both bags have that the comparison will probably read."""
     both = [t for t in sorted(ref.topics) if cand.has(t)]
     want: set[str] = set()
     if spec.signals is None:
         truth = TRUTH_JOINTS in both
         for t in both:
-            if t == TRUTH_JOINTS or t.startswith((_TRUTH_PRESSURE, _TRUTH_TEMPERATURE)):
+            if t == TRUTH_JOINTS or t.startswith((TRUTH_PRESSURE_PREFIX, TRUTH_TEMPERATURE_PREFIX)):
                 want.add(t)
-            elif t.startswith((_SENSOR_PRESSURE, _SENSOR_TEMPERATURE)):
+            elif t.startswith((SENSOR_PRESSURE_PREFIX, SENSOR_TEMPERATURE_PREFIX)):
                 if t.replace("sensors/", "truth/", 1) not in both:
                     want.add(t)
             elif t.startswith(TORQUE_SPEED_PREFIX) and not truth:
@@ -299,14 +178,14 @@ def _prefetch(spec: CompareSpec, ref: _Bag, cand: _Bag) -> list[str]:
         want.update(s.topic for s in spec.signals if s.topic in both)
     if spec.clutch is not None and TRUTH_JOINTS in both:
         want.add(TRUTH_JOINTS)
-        want.update(t for t in both if t.startswith((_TRUTH_TEMPERATURE, _SENSOR_TEMPERATURE)))
+        want.update(t for t in both if t.startswith((TRUTH_TEMPERATURE_PREFIX, SENSOR_TEMPERATURE_PREFIX)))
     ev = spec.align.event
     if ev is not None and ev.topic is not None and ev.topic in both:
         want.add(ev.topic)
     return sorted(want)
 
 
-def _present_signals(spec: CompareSpec, ref: _Bag, cand: _Bag, topics: Sequence[str] | None,
+def _present_signals(spec: CompareSpec, ref: Bag, cand: Bag, topics: Sequence[str] | None,
                      notes: list[str]) -> list[SignalSpec]:
     """The signals to compare: the spec's (or the defaults), those on ``topics``, in both bags."""
     if spec.signals is None:
@@ -335,7 +214,7 @@ def _present_signals(spec: CompareSpec, ref: _Bag, cand: _Bag, topics: Sequence[
     return present
 
 
-def _clutch_packs(spec: CompareSpec, ref: _Bag, cand: _Bag, notes: list[str]) -> list[str]:
+def _clutch_packs(spec: CompareSpec, ref: Bag, cand: Bag, notes: list[str]) -> list[str]:
     """The packs that get clutch metrics (those whose joint both truth topics carry)."""
     clutch = spec.clutch
     packs: list[str] = []
@@ -387,7 +266,7 @@ def _time_base(spec: CompareSpec, series: Series, notes: list[str]) -> tuple[str
 
 
 def _alignment(spec: CompareSpec, method: str, event: EventSpec | None, present: list[SignalSpec],
-               series: Series, ref: _Bag, cand: _Bag, shifts: tuple[float, float],
+               series: Series, ref: Bag, cand: Bag, shifts: tuple[float, float],
                align_signal: str | None, max_lag: float | None, notes: list[str]
                ) -> tuple[float, float | None, bool, str | None]:
     """``(offset, score, at_limit, signal name)`` of the candidate's time alignment."""
@@ -437,7 +316,7 @@ def _alignment(spec: CompareSpec, method: str, event: EventSpec | None, present:
     return offset, score, at_limit, align_name
 
 
-def _signal_result(s: SignalSpec, series: Series, spec: CompareSpec, cand: _Bag,
+def _signal_result(s: SignalSpec, series: Series, spec: CompareSpec, cand: Bag,
                    shifts: tuple[float, float], offset: float) -> SignalResult:
     (tr, yr), (tc, yc) = series[s.name]
     try:
@@ -467,8 +346,8 @@ def compare_bags(reference: str | Path, candidate: str | Path, spec: CompareSpec
     if method not in ALIGN_METHODS:
         raise SpecError(spec.path, "align",
                         f"must be one of {', '.join(ALIGN_METHODS)}, got {method!r}")
-    ref = _Bag(reference, spec.namespace)
-    cand = _Bag(candidate, spec.namespace)
+    ref = Bag(reference, spec.namespace)
+    cand = Bag(candidate, spec.namespace)
     notes: list[str] = []
     # One read per bag for the usual case: every topic the comparison may need.
     for b in (ref, cand):
@@ -525,7 +404,7 @@ def _samples(series: Series) -> int:
     return sum(len(a[0]) + len(b[0]) for a, b in series.values())
 
 
-def _pack_result(k: str, clutch: ClutchSpec, ref: _Bag, cand: _Bag, ref_shift: float,
+def _pack_result(k: str, clutch: ClutchSpec, ref: Bag, cand: Bag, ref_shift: float,
                  cand_shift: float) -> PackResult:
     what = f"clutch metrics of pack {k!r}"
     tr, wr = ref.series(TRUTH_JOINTS, "velocity", k, what)
