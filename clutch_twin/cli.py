@@ -25,6 +25,11 @@ def _run(args: argparse.Namespace) -> int:
     from .bench.runner import run_program
     from .programs.schema import load_program
 
+    if isinstance(args.plot, str):
+        from .plot.cli import SUFFIXES
+
+        if Path(args.plot).suffix.lower() not in SUFFIXES:
+            raise ConfigError("--plot", args.plot, f"unknown format; use one of {', '.join(SUFFIXES)}")
     cfg = load_bench_config(args.config, args.set or [])
     program = load_program(args.program, cfg.packs)
     out = Path(args.out)

@@ -184,3 +184,11 @@ def test_missing_bag_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str])
 
 def test_plot_error_is_a_value_error() -> None:
     assert issubclass(PlotError, ValueError)
+
+
+def test_run_with_a_bad_plot_format_exits_2_before_running(tmp_path: Path,
+                                                           capsys: pytest.CaptureFixture[str]) -> None:
+    out = tmp_path / "bag"
+    assert main(["run", "--config", str(HMCVT), "--program", str(SHIFT), "--out", str(out),
+                 "--plot", str(tmp_path / "x.gif")]) == 2
+    assert "x.gif" in capsys.readouterr().err and not out.exists()
