@@ -28,16 +28,20 @@ setup(
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
         (f"share/{PACKAGE}/config", glob("config/*.yaml")),
-        (f"share/{PACKAGE}/config/programs", glob("config/programs/*.yaml")),
+        (f"share/{PACKAGE}/config/programs", glob("config/programs/*.yaml")
+         + glob("config/programs/*.json")),
+        (f"share/{PACKAGE}/config/foxglove", glob("config/foxglove/*.json")),
+        (f"share/{PACKAGE}/config/plotjuggler", glob("config/plotjuggler/*.xml")),
         (f"share/{PACKAGE}/config/csv_maps", glob("config/csv_maps/*")),
         (f"share/{PACKAGE}/config/compare", glob("config/compare/*.yaml")),
     ],
     # The ROS 2 client libraries come from the user's ROS 2 install, or from
     # PyPI via the `ros` extra / requirements files: never forced here.
-    install_requires=["numpy", "scipy", "rosbags>=0.10", "pyyaml", "matplotlib", "mcap", "tqdm"],
+    install_requires=["numpy", "scipy", "rosbags>=0.10", "pyyaml", "matplotlib", "mcap", "tqdm",
+                      "asammdf", "plotly", "lz4", 'backports.zstd; python_version < "3.14"'],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
-        "test": ["pytest", "mcap", "dask[distributed]"],
+        "test": ["pytest", "mcap", "mcap-ros2-support", "jsonschema", "dask[distributed]"],
         # `sweep`/`fit --scheduler`: Dask as the distributed engine (the default process pool needs none)
         "dask": ["dask[distributed]"],
     },

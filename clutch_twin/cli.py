@@ -25,6 +25,11 @@ def _run(args: argparse.Namespace) -> int:
     from .bench.runner import run_program
     from .programs.overrides import load_program_overridden, split_overrides
 
+    if isinstance(args.plot, str):
+        from .plot.cli import SUFFIXES
+
+        if Path(args.plot).suffix.lower() not in SUFFIXES:
+            raise ConfigError("--plot", args.plot, f"unknown format; use one of {', '.join(SUFFIXES)}")
     params, program_overrides = split_overrides(args.set or [])  # program.PATH=VALUE: the program
     cfg = load_bench_config(args.config, params)
     program = load_program_overridden(args.program, cfg.packs, program_overrides)
@@ -39,10 +44,14 @@ def _run(args: argparse.Namespace) -> int:
     elif args.drive_topics:
         raise ConfigError("--drive-topics", "--drive-from", "--drive-topics needs --drive-from BAG")
     result = run_program(cfg, program, out, storage=args.storage, seed=args.seed, force=args.force,
-                         max_duration=args.max_duration, drive=drive)
+                         max_duration=args.max_duration, drive=drive, progress_bar=not args.quiet)
     (out / "clutch_twin_config.yaml").write_text(cfg.params.to_yaml())
     (out / "clutch_twin_summary.json").write_text(json.dumps(result.as_dict(), indent=2, default=str) + "\n")
     print(result.format())
+    if args.plot:
+        from .plot.cli import plot_bag
+
+        print(f"plot: {plot_bag(out, args.plot if isinstance(args.plot, str) else None)}")
     return 0 if result.status == "done" else 1
 
 
@@ -63,6 +72,11 @@ def _add_run(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--drive-topics", metavar="SPEC[,SPEC]", help="truth|sensors/pressure/<k> (piston "
                    "pressure), sensors/torque_speed/input or truth/joint_states:motor (drive speed), "
                    "truth/joint_states:brake (brake torque)")
+    p.add_argument("--plot", nargs="?", const=True, default=None, metavar="FILE",
+                   help="after the run, draw the bag (`clutch-twin plot`) into FILE "
+                        "(.png/.svg/.html; default OUT/plot.png) and print its path")
+    p.add_argument("--quiet", action="store_true", help="no progress bar (it shows on a terminal "
+                   "only, once a run has taken 2 s)")
     p.set_defaults(func=_run)
 
 
@@ -77,6 +91,9 @@ _EXTERNAL = [
     ("clutch_twin.study.fit", "add_fit_parser"),
     ("clutch_twin.analysis.cli", "add_analyze_parser"),
     ("clutch_twin.bench.describe", "add_describe_parser"),
+    ("clutch_twin.plot.cli", "add_plot_parser"),
+    ("clutch_twin.bag.export", "add_import_mdf_parser"),
+    ("clutch_twin.bag.export", "add_export_parser"),
 ]
 
 

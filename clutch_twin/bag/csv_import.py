@@ -49,12 +49,16 @@ from clutch_twin.bag.topics import (
     FLOAT64_TYPE,
     FLUID_PRESSURE_TYPE,
     JOINT_STATE_TYPE,
+    SHAFT_JOINTS,
     TEMPERATURE_TYPE,
+    TRUTH_JOINTS,
     bench_topics,
     full_name,
+    torque_speed_topic,
     truth_joint_names,
 )
 from clutch_twin.bag.writer import BagWriter
+from clutch_twin.progress import progress
 
 TIME_UNITS: dict[str, float] = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 """Factor from each accepted time unit to seconds."""
@@ -71,10 +75,7 @@ FIELDS: dict[str, tuple[str, ...]] = {
 }
 
 #: Default joint name of the single-joint torque/speed sensor topics.
-SENSOR_JOINTS: dict[str, str] = {
-    "sensors/torque_speed/input": "input_shaft",
-    "sensors/torque_speed/output": "output_shaft",
-}
+SENSOR_JOINTS: dict[str, str] = {torque_speed_topic(side): j for side, j in SHAFT_JOINTS.items()}
 
 _DELIMITERS = (",", ";", "\t")
 
@@ -136,7 +137,7 @@ class CsvMap:
 
     def topic_joints(self, topic: str) -> list[str]:
         """Joint names of JointState topic ``topic`` in the imported messages."""
-        if topic == "truth/joint_states":
+        if topic == TRUTH_JOINTS:
             return truth_joint_names(self.packs)
         names = [c.joint for c in self.columns if c.topic == topic and c.joint is not None]
         return [names[0]] if names else [SENSOR_JOINTS.get(topic, topic.rsplit("/", 1)[-1])]
@@ -191,22 +192,32 @@ def _unknown_keys(path: str, prefix: str, data: dict, allowed: Sequence[str]) ->
             raise CsvMapError(path, f"{prefix}{k}", f"unknown key (allowed: {', '.join(allowed)})")
 
 
-def load_map(map_path: str | Path) -> CsvMap:
-    """Read and validate a map YAML; raises :class:`CsvMapError`."""
+def read_map_yaml(map_path: str | Path) -> Any:
+    """The parsed YAML of a map file; :class:`CsvMapError` if unreadable or not YAML."""
     path = str(map_path)
     try:
         text = Path(map_path).read_text(encoding="utf-8")
     except OSError as exc:
         raise CsvMapError(path, "(file)", f"cannot read: {exc.strerror or exc}") from None
     try:
-        data = yaml.safe_load(text)
+        return yaml.safe_load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f"line {mark.line + 1}" if mark is not None else "(file)"
         raise CsvMapError(path, where, f"not valid YAML: {getattr(exc, 'problem', exc)}") from None
+
+
+def load_map(map_path: str | Path) -> CsvMap:
+    """Read and validate a map YAML; raises :class:`CsvMapError`."""
+    return parse_map(read_map_yaml(map_path), str(map_path))
+
+
+def parse_map(data: Any, path: str, *, section: str = "columns") -> CsvMap:
+    """Validate the map ``data`` read from ``path``; ``section`` names the signal mapping
+    (``columns`` for CSV, ``channels`` for MDF4 via :mod:`clutch_twin.bag.mdf4`)."""
     if not isinstance(data, dict):
-        raise CsvMapError(path, "(top level)", "must be a mapping with packs, time and columns")
-    _unknown_keys(path, "", data, ("packs", "csv", "time", "frame_id", "columns"))
+        raise CsvMapError(path, "(top level)", f"must be a mapping with packs, time and {section}")
+    _unknown_keys(path, "", data, ("packs", "csv", "time", "frame_id", section))
 
     packs_raw = data.get("packs")
     if packs_raw is None:
@@ -250,17 +261,17 @@ def load_map(map_path: str | Path) -> CsvMap:
     toff = _number(path, "time.offset", tmap.get("offset", 0.0))
     frame_id = _string(path, "frame_id", data.get("frame_id", ""))
 
-    cols_raw = data.get("columns")
+    cols_raw = data.get(section)
     if not isinstance(cols_raw, dict) or not cols_raw:
-        raise CsvMapError(path, "columns",
-                          "missing or empty (mapping of CSV column name to topic/field)")
+        raise CsvMapError(path, section,
+                          "missing or empty (mapping of signal name to topic/field)")
     types = {t.name: t.msgtype for t in bench_topics(packs)}
     truth_joints = truth_joint_names(packs)
     columns: list[ColumnMap] = []
     targets: dict[tuple[str, str | None, str], str] = {}
     sensor_joint: dict[str, str] = {}
     for name, spec in cols_raw.items():
-        key = f"columns.{name}"
+        key = f"{section}.{name}"
         name = str(name)
         if name == tcol:
             raise CsvMapError(path, key, "is the time column; it cannot also be a signal")
@@ -296,7 +307,7 @@ def load_map(map_path: str | Path) -> CsvMap:
                               f"one of {', '.join(allowed)}")
         joint: str | None = None
         if msgtype == JOINT_STATE_TYPE:
-            if topic == "truth/joint_states":
+            if topic == TRUTH_JOINTS:
                 if "joint" not in spec:
                     raise CsvMapError(path, f"{key}.joint",
                                       f"missing: one of {', '.join(truth_joints)}")
@@ -316,7 +327,7 @@ def load_map(map_path: str | Path) -> CsvMap:
             raise CsvMapError(path, f"{key}.joint", f"{topic} ({msgtype}) has no joints")
         target = (topic, joint, fld)
         if target in targets:
-            raise CsvMapError(path, key, f"same target as columns.{targets[target]} "
+            raise CsvMapError(path, key, f"same target as {section}.{targets[target]} "
                                          f"({topic}{' ' + joint if joint else ''} {fld})")
         targets[target] = name
         columns.append(ColumnMap(
@@ -489,19 +500,22 @@ def _block_encoder(topic: str, msgtype: str, cmap: CsvMap, cols: list[ColumnMap]
 
 def _write_rows(write: Callable[[Any, int, bytes], None],
                 sinks: list[tuple[Any, Callable[[list[int], int, int], list[bytes]]]],
-                stamps: list[int], n: int) -> None:
+                stamps: list[int], n: int, quiet: bool = False) -> None:
     """Encode block by block and write row by row, so the bag is in time order."""
+    bar = progress(total=n, desc="import-csv", unit="row", quiet=quiet, delay=1.0)
     for lo in range(0, n, _BLOCK):
+        bar.update(min(_BLOCK, n - lo))
         hi = min(n, lo + _BLOCK)
         st = stamps[lo:hi]
         blocks = [(h, encode(st, lo, hi)) for h, encode in sinks]
         for j, s in enumerate(st):
             for h, blk in blocks:
                 write(h, s, blk[j])
+    bar.close()
 
 
 def import_csv(csv_path: str | Path, map_path: str | Path, out: str | Path, storage: str = "mcap",
-               force: bool = False) -> ImportSummary:
+               force: bool = False, quiet: bool = False) -> ImportSummary:
     """Convert a bench DAQ CSV export into a bag at ``out`` (see module docstring).
 
     Raises :class:`CsvImportError`/:class:`CsvMapError` for bad input (nothing
@@ -560,7 +574,7 @@ def import_csv(csv_path: str | Path, map_path: str | Path, out: str | Path, stor
         gc_was_enabled = gc.isenabled()
         gc.disable()
         try:
-            _write_rows(write, sinks, stamp_list, n)
+            _write_rows(write, sinks, stamp_list, n, quiet)
         finally:
             if gc_was_enabled:
                 gc.enable()
