@@ -206,6 +206,17 @@ _Loader.add_implicit_resolver(_RCL_TAG, re.compile(r"^.+$", re.S), None)
 _Loader.add_constructor(_RCL_TAG, lambda loader, node: rcl_scalar(loader.construct_scalar(node)))
 
 
+class _DataLoader(_Loader):
+    """Loader for data files that are not ROS params files (shift programs): as
+    :class:`_Loader`, but ``null``/``~`` read as null (a program's "no limit")."""
+
+
+_DataLoader.yaml_implicit_resolvers = {}
+_DataLoader.add_implicit_resolver("tag:yaml.org,2002:null", re.compile(r"^(?:~|null|Null|NULL|)$"),
+                                  ["", "~", "n", "N"])
+_DataLoader.add_implicit_resolver(_RCL_TAG, re.compile(r"^.+$", re.S), None)
+
+
 def _rcl_reads_as_non_string(text: str) -> bool:
     return not isinstance(rcl_scalar(text), str) or text == ""
 
@@ -243,20 +254,23 @@ def _yaml_reason(exc: yaml.YAMLError) -> str:
     return text
 
 
-def load_yaml(text: str) -> Any:
+def load_yaml(text: str, nulls: bool = False) -> Any:
     """Parse YAML text with the project's rules (``3e6`` float, no duplicate keys).
 
+    ``nulls``: read ``null``/``~`` as null (shift programs) instead of as strings (rcl).
     Raises :class:`YamlError` with ``key="line N"``.
     """
     try:
-        return yaml.load(text, Loader=_Loader)  # noqa: S506 - _Loader is a SafeLoader
+        return yaml.load(text, Loader=_DataLoader if nulls else _Loader)  # noqa: S506 - SafeLoaders
     except yaml.YAMLError as exc:
         prefix = "" if isinstance(exc, yaml.constructor.ConstructorError) else "YAML syntax error: "
         raise YamlError(_mark_key(exc), prefix + _yaml_reason(exc)) from None
 
 
-def read_yaml_file(path: str | Path, error: type[Exception] = ConfigError) -> Any:
-    """Read and parse a YAML file; problems raise ``error(file, key, reason)``."""
+def read_yaml_file(path: str | Path, error: type[Exception] = ConfigError, nulls: bool = False) -> Any:
+    """Read and parse a YAML file; problems raise ``error(file, key, reason)``.
+
+    ``nulls`` as in :func:`load_yaml`."""
     try:
         text = Path(path).read_text(encoding="utf-8")
     except FileNotFoundError:
@@ -266,7 +280,7 @@ def read_yaml_file(path: str | Path, error: type[Exception] = ConfigError) -> An
     except (OSError, UnicodeDecodeError) as exc:
         raise error(str(path), "<file>", f"cannot read: {exc}") from None
     try:
-        return load_yaml(text)
+        return load_yaml(text, nulls)
     except YamlError as exc:
         raise error(str(path), exc.key, exc.reason) from None
 

@@ -91,6 +91,9 @@ def test_every_third_party_import_is_a_declared_distribution() -> None:
     install, extras = _setup_requirements()
     declared = {_dist_name(r) for r in install}
     ros = _closure(extras["ros"])
+    # an optional feature's extra (e.g. `dask` for sweep --scheduler) declares its imports too
+    optional = _closure([r for name, group in extras.items() if name not in ("ros", "test")
+                         for r in group])
     dists = md.packages_distributions()
     problems = []
     for module, files in sorted(_imports().items()):
@@ -104,9 +107,9 @@ def test_every_third_party_import_is_a_declared_distribution() -> None:
         if top in ROS_MODULES:
             if not names & ros:
                 problems.append(f"{module} ({sorted(files)[0]}): not reachable from the ros extra")
-        elif not names & declared:
+        elif not names & (declared | optional):
             problems.append(f"{module} ({sorted(files)[0]}): distribution {sorted(names)} not in "
-                            "install_requires")
+                            "install_requires or an optional extra")
     assert problems == []
 
 

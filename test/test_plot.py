@@ -1,6 +1,8 @@
 """`clutch-twin plot` and `run --plot` (issue 13, item 1)."""
 from __future__ import annotations
 
+import json
+
 from pathlib import Path
 
 import numpy as np
@@ -44,9 +46,10 @@ def test_power_shift_has_every_standard_panel_steps_and_phases(shift_bag: Path) 
     for k in ("k1", "k2"):
         labels = [b.label for b in fig.phases[k]]
         assert labels == ["fill", "torque phase", "inertia phase", "locked"]
-    # k2 locks up where the run's own summary says (3.093 s), k1 at 1.490 s
-    assert fig.phases["k1"][3].t0 == pytest.approx(1.490, abs=0.01)
-    assert fig.phases["k2"][3].t0 == pytest.approx(3.093, abs=0.01)
+    # each pack's "locked" phase starts where the run's own summary puts its lock-up
+    summary = json.loads((shift_bag / "clutch_twin_summary.json").read_text())["packs"]
+    for k in ("k1", "k2"):
+        assert fig.phases[k][3].t0 == pytest.approx(summary[k]["lock_up_time"], abs=0.01)
     # k1 fill: from its valve command (0.5 s) to the torque rise (0.698 s)
     assert fig.phases["k1"][0].t0 == pytest.approx(0.5, abs=0.002)
     assert fig.phases["k1"][0].t1 == pytest.approx(0.698, abs=0.01)

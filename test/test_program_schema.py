@@ -31,7 +31,7 @@ def test_shipped_schema_file_is_the_generated_one() -> None:
 @pytest.mark.parametrize("path", PROGRAMS, ids=lambda p: p.name)
 def test_every_shipped_program_validates(validator: jsonschema.Draft202012Validator,
                                          path: Path) -> None:
-    errors = [e.message for e in validator.iter_errors(read_yaml_file(path))]
+    errors = [e.message for e in validator.iter_errors(read_yaml_file(path, nulls=True))]
     assert errors == []
 
 
@@ -66,7 +66,7 @@ steps:
 ])
 def test_schema_and_parser_reject_the_same_programs(validator: jsonschema.Draft202012Validator,
                                                     text: str, where: str) -> None:
-    data = load_yaml(text)
+    data = load_yaml(text, nulls=True)
     assert list(validator.iter_errors(data)), f"schema accepts: {text}"
     with pytest.raises(ProgramError, match=where):
         parse_program(data, ["k1"])
@@ -74,7 +74,7 @@ def test_schema_and_parser_reject_the_same_programs(validator: jsonschema.Draft2
 
 def test_schema_and_parser_accept_the_same_program(validator: jsonschema.Draft202012Validator
                                                    ) -> None:
-    data = load_yaml(GOOD)
+    data = load_yaml(GOOD, nulls=True)
     assert [e.message for e in validator.iter_errors(data)] == []
     assert parse_program(data, ["k1"]).steps[0].set.brake_current == 0.1
 

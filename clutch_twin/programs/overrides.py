@@ -21,7 +21,7 @@ import re
 from pathlib import Path
 from typing import Any, Sequence
 
-from clutch_twin.config import YamlError, parse_yaml_scalar, read_yaml_file
+from clutch_twin.config import YamlError, load_yaml, read_yaml_file
 from clutch_twin.programs.schema import Program, ProgramError, parse_program
 
 PREFIX = "program."
@@ -76,7 +76,7 @@ def apply_program_overrides(data: Any, overrides: Sequence[str], file: str = "<p
         path = key[len(PREFIX):]
         tokens = parse_key_path(path, file)
         try:
-            value = parse_yaml_scalar(raw.strip())
+            value = load_yaml(raw.strip(), nulls=True)
         except YamlError as exc:
             raise ProgramError(file, path, f"value {raw.strip()!r} is not YAML: {exc.reason}") from None
         if data is None:
@@ -110,13 +110,13 @@ def apply_program_overrides(data: Any, overrides: Sequence[str], file: str = "<p
 def load_program_overridden(path: str | Path, packs: Sequence[str],
                             overrides: Sequence[str] = ()) -> Program:
     """Read the program at ``path``, apply ``program.`` overrides, validate for ``packs``."""
-    data = read_yaml_file(path, ProgramError)
+    data = read_yaml_file(path, ProgramError, nulls=True)
     return parse_program(apply_program_overrides(data, overrides, str(path)), packs, str(path))
 
 
 def read_program_value(path: str | Path, key: str) -> Any:
     """The value at ``program.PATH`` in the program file (ProgramError if absent)."""
-    node: Any = read_yaml_file(path, ProgramError)
+    node: Any = read_yaml_file(path, ProgramError, nulls=True)
     sub = key[len(PREFIX):] if is_program_key(key) else key
     for tok in parse_key_path(sub, str(path)):
         try:

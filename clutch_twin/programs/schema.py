@@ -486,6 +486,6 @@ def parse_program(data: Any, packs: Sequence[str], file: str = "<program>") -> P
 
 def load_program(path: str | Path, packs: Sequence[str]) -> Program:
     """Read and validate the program file at ``path`` for a bench with ``packs``."""
-    data = read_yaml_file(path, ProgramError)
+    data = read_yaml_file(path, ProgramError, nulls=True)
     return parse_program(data, packs, str(path))
 
