@@ -195,6 +195,7 @@ PUBLISHED = {
                      "truth/temperature/k1": "sensor_msgs/msg/Temperature",
                      "truth/temperature/k2": "sensor_msgs/msg/Temperature",
                      "internal/bench_info": "diagnostic_msgs/msg/DiagnosticStatus",
+                     "internal/estop": "std_msgs/msg/Bool",
                      "estop": "std_msgs/msg/Bool",
                      "controller/status": "diagnostic_msgs/msg/DiagnosticStatus"},
     "powder_brake": {"internal/brake_torque": "sensor_msgs/msg/JointState",
@@ -207,6 +208,9 @@ PUBLISHED = {
     "temperature_sensor": {"sensors/temperature/k1": "sensor_msgs/msg/Temperature",
                            "sensors/temperature/k2": "sensor_msgs/msg/Temperature"},
 }
+
+for _published in PUBLISHED.values():   # every node reports its health
+    _published["/diagnostics"] = "diagnostic_msgs/msg/DiagnosticArray"
 
 #: the periodic bench topics of DESIGN §3 (the probe records them all)
 PERIODIC = {s.name: message_class(s.msgtype) for s in bench_topics(PACKS)

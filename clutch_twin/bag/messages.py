@@ -25,6 +25,7 @@ ENCAPSULATION = b"\x00\x01\x00\x00"
 
 _NS = 1_000_000_000
 _CACHE_MAX = 256
+_TINY = 2.2250738585072014e-308  # smallest normal float64: below it, values are flushed to 0
 
 _U32 = struct.Struct("<I")
 _STAMP = struct.Struct("<iI")
@@ -176,6 +177,8 @@ def _encode_hdr2d(msgtype: str, stamp_ns: int, a: float, b: float, frame_id: str
         pack, blob = _HDR2D[frame_id]
     except KeyError:
         pack, blob = _hdr2d(frame_id)
+    if -_TINY < a < _TINY:
+        a = 0.0                         # denormals flushed to zero (a drained line reads 0 Pa)
     sec, nsec = divmod(stamp_ns, _NS)
     try:
         return pack(ENCAPSULATION, sec, nsec, blob, a, b)

@@ -4,9 +4,8 @@ Holds the latest value of each internal input -- ``internal/clamp_force``
 (clamp force per pack [N]), ``internal/motor_torque`` [N·m] and
 ``internal/brake_torque`` [N·m] (wiring doc) -- and, on a timer on its ROS
 clock, advances the plant by every whole device period elapsed (physics
-substeps inside ``Drivetrain.step``; at most
-:data:`~clutch_twin.nodes.wiring.MAX_CATCH_UP` periods per tick, the excess
-is skipped and counted in ``skipped_periods``).  After each period it
+substeps inside ``Drivetrain.step``; a late tick catches up every elapsed
+period and counts the overrun, wiring doc).  After each period it
 publishes ``truth/joint_states`` (sensor_msgs/JointState: ``motor``,
 ``input_shaft``, ``output_shaft``, ``brake`` and one joint per pack, velocity
 = slip, effort = friction torque) and, at 100 Hz, ``truth/temperature/<k>``
@@ -14,7 +13,8 @@ publishes ``truth/joint_states`` (sensor_msgs/JointState: ``motor``,
 publishes ``internal/bench_info`` once, latched (packs, ratios, device
 period).  Until the bench starts (the first command or a status running,
 wiring doc) the plant holds its initial state.  Interlocks: plate
-over-temperature and over-speed (wiring doc).
+over-temperature and over-speed (wiring doc).  The plant hosts the e-stop
+latch (``estop`` relayed on ``internal/estop``, :mod:`clutch_twin.nodes.safety`).
 Parameters: ``/**`` common ones,
 :class:`~clutch_twin.physics.drivetrain.PlantParams` (top level),
 :class:`~clutch_twin.physics.pack.PackParams` (``<k>.*``) and
@@ -82,17 +82,13 @@ class ClutchPlant(BenchNode):
         self.subscribe(JointState, MOTOR_TORQUE, self._on_motor_torque, LATEST_QOS, raw=True)
         self.subscribe(JointState, BRAKE_TORQUE, self._on_brake_torque, LATEST_QOS, raw=True)
         self.follow_commands([])
+        self.host_estop_latch()
         self.subscribe_estop()
         self._info_pub.publish(bench_info_status(
             self.packs, {k: p.ratio for k, p in self.pack_params.items()}, self.period,
             self.get_name()))
         self._timer = self.timer(self.period, self._tick)
         self.announce(f"{self.plant.substeps} physics substeps per period")
-
-    @property
-    def skipped_periods(self) -> int:
-        """Device periods the plant skipped because its timer was too late to catch up."""
-        return self.schedule.skipped_periods
 
     # ------------------------------------------------------------ callbacks
     def _on_clamp_force(self, raw: bytes) -> None:

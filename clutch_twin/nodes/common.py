@@ -34,11 +34,12 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
+from clutch_twin.nodes.names import QOS
 from clutch_twin.physics.params import ParamError, check_bounds
 
 __all__ = [
     "BENCH_QOS", "COMMAND_QOS", "RECORDER_QOS", "STATUS_QOS", "NAMESPACE",
-    "NodeParamError", "Rejector", "declare_dataclass_parameters", "localhost_env", "log_late",
+    "NodeParamError", "Rejector", "qos", "reliable_qos", "declare_dataclass_parameters", "localhost_env", "log_late",
     "ShutdownSignals", "message_class", "run_node", "spin_node",
 ]
 
@@ -55,21 +56,26 @@ def reliable_qos(depth: int, *, latched: bool = False) -> QoSProfile:
     )
 
 
+def qos(name: str) -> QoSProfile:
+    """The rclpy profile of entry ``name`` of :data:`clutch_twin.nodes.names.QOS`."""
+    spec = QOS[name]
+    return reliable_qos(spec.depth, latched=spec.latched)
+
+
 #: Every bench publisher (sensors, truth, clock): reliable, so the recorder
 #: gets every sample; best-effort subscribers connect too.
-BENCH_QOS = reliable_qos(10)
+BENCH_QOS = qos("bench")
 
 #: Command topics (valve, motor, brake, estop), publishers and subscribers.
-COMMAND_QOS = reliable_qos(10)
+COMMAND_QOS = qos("command")
 
 #: ``controller/status`` publisher: reliable and transient-local, so a late
-#: subscriber (the launcher) still sees the last state.  Volatile
-#: subscribers, the recorder's included, are compatible with it.
-STATUS_QOS = reliable_qos(10, latched=True)
+#: subscriber (the launcher, the recorder) still sees the last state.
+STATUS_QOS = qos("status")
 
 #: The recorder's subscriptions: reliable, with a deep queue so that a
 #: momentarily slow bag write does not drop 1 kHz samples.
-RECORDER_QOS = reliable_qos(1000)
+RECORDER_QOS = qos("recorder")
 
 DISCOVERY_RANGE_VAR = "ROS_AUTOMATIC_DISCOVERY_RANGE"
 

@@ -23,8 +23,11 @@ Start: with ``autostart`` and a ``program``, as soon as the bench is up
 the ``controller/start`` service (std_srvs/Trigger), which also restarts a
 finished program.  ``program`` may be set at run time (``ros2 param set``)
 while no program runs; the file is validated before it is accepted.
-``controller/abort`` (std_srvs/Trigger) aborts: the commands go to the safe
-state (valves 0, motor speed 0, brake current kept).  An ``estop`` true, or a
+``controller/abort`` (std_srvs/Trigger) aborts a running program: the commands
+go to the safe state (valves 0, motor speed 0, brake current kept); on a
+program that is not running it answers failure and changes nothing.  The
+controller publishes ``internal/heartbeat`` (std_msgs/Header) at
+``command_rate`` from a timer of its own (the bench watchdog's sign of life).  An ``estop`` true, or a
 ``controller/status`` in state aborted from another node (an interlock or
 watchdog trip), aborts the program with that reason.  The node itself never
 exits when the program ends: whoever started it watches the status.
@@ -38,16 +41,16 @@ from typing import Any, Sequence
 from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from sensor_msgs.msg import FluidPressure, JointState, Temperature
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Header
 from std_srvs.srv import Trigger
 
 from clutch_twin.bag.messages import (
     CdrError, decode_fluid_pressure, decode_temperature, encode_float64)
 from clutch_twin.bench.config_model import ControllerParams
 from clutch_twin.nodes.common import (
-    COMMAND_QOS, STATUS_QOS, NodeParamError, declare_dataclass_parameters, run_node)
+    COMMAND_QOS, STATUS_QOS, NodeParamError, declare_dataclass_parameters, qos, run_node)
 from clutch_twin.nodes.wiring import (
-    BENCH_INFO, BRAKE_COMMAND, INFO_QOS, LATEST_QOS, SHAFT_TOPICS, SPEED_COMMAND, STATUS,
+    BENCH_INFO, BRAKE_COMMAND, HEARTBEAT, INFO_QOS, LATEST_QOS, SHAFT_TOPICS, SPEED_COMMAND, STATUS,
     STATUS_SUB_QOS, TORQUE_LIMIT, BenchInfo, BenchNode, JointStateDecoder, parse_bench_info,
     program_status, sensor_pressure, sensor_temperature, status_fields, valve_command)
 from clutch_twin.programs.executor import (
@@ -102,6 +105,10 @@ class Controller(BenchNode):
         self._program_timer = self.timer(1.0 / self.params.rate, self._tick)
         self._program_timer.cancel()
         self._status_timer = self.timer(1.0 / self.params.status_rate, self._status_tick)
+        # the watchdog's heartbeat: own timer, own topic, whatever the program does
+        self._heartbeat_pub = self.create_publisher(Header, HEARTBEAT, qos("heartbeat"))
+        self._heartbeat = Header(frame_id=self.get_name())
+        self._heartbeat_timer = self.timer(1.0 / self.params.command_rate, self._beat)
         self._publish_status()
         self.announce(f"program {self.program.name!r}" if self.program else "no program")
 
@@ -147,8 +154,8 @@ class Controller(BenchNode):
         return None
 
     def abort(self, reason: str) -> bool:
-        """Abort the program now (commands to the safe state); False if none was started."""
-        if self.program_executor is None:
+        """Abort the running program now (commands to the safe state); False if none runs."""
+        if self.program_executor is None or self.state != RUNNING:
             return False
         was = self.state
         now = self.now_ns()
@@ -240,8 +247,13 @@ class Controller(BenchNode):
     def _srv_abort(self, request: Trigger.Request, response: Trigger.Response
                    ) -> Trigger.Response:
         response.success = self.abort("abort service")
-        response.message = (f"program {self.program_executor.program.name!r}: {self.state}"
-                             if response.success else "no program was started")
+        if response.success:
+            response.message = f"program {self.program_executor.program.name!r}: {self.state}"
+        elif self.program_executor is None:
+            response.message = "no program was started"
+        else:
+            response.message = (f"program {self.program_executor.program.name!r} is not "
+                                f"running ({self.state}): nothing to abort")
         return response
 
     def _on_set_parameters(self, params: list[Any]) -> SetParametersResult:
@@ -269,6 +281,10 @@ class Controller(BenchNode):
             self._program_timer.cancel()
             return
         self._step(self.now_ns())
+
+    def _beat(self) -> None:
+        self._heartbeat.stamp = self.get_clock().now().to_msg()
+        self._heartbeat_pub.publish(self._heartbeat)
 
     def _status_tick(self) -> None:
         if (not self.started and self.params.autostart and self.program is not None

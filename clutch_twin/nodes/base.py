@@ -1,0 +1,297 @@
+"""The base of the device nodes and the controller: :class:`BenchNode`.
+
+Common parameters, rejected messages, bench start, estop (through the latch
+of :mod:`clutch_twin.nodes.safety`), the command watchdog, trips, CPU
+accounting, overrun counts and ``/diagnostics`` (:mod:`clutch_twin.nodes.diagnostics`).
+Generic over the node table: a new device node derives from it and gets all of
+it; a node that keeps a :class:`~clutch_twin.nodes.schedule.PeriodSchedule`
+in ``self.schedule`` has its overruns reported.
+"""
+from __future__ import annotations
+
+import time
+from typing import Any, Callable, Sequence
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Bool, Float64, Header
+
+from clutch_twin.bag.messages import CdrError, encode_bool
+from clutch_twin.bag.topics import check_packs
+from clutch_twin.bench.config_model import CommonParams
+from clutch_twin.nodes.cdr import JointField
+from clutch_twin.nodes.common import (
+    COMMAND_QOS, STATUS_QOS, NodeParamError, Rejector, declare_dataclass_parameters, log_late,
+    qos)
+from clutch_twin.nodes.diagnostics import Diagnostics, Report
+from clutch_twin.nodes.names import (
+    ESTOP, ESTOP_LATCHED, HEARTBEAT, STATUS, TRUTH_JOINTS, command_range, command_topics)
+from clutch_twin.nodes.safety import EstopLatch, Watchdog
+from clutch_twin.nodes.schedule import PeriodSchedule
+from clutch_twin.nodes.status import device_status, status_fields
+from clutch_twin.programs.executor import RUNNING
+
+__all__ = ["BenchNode", "LATEST_QOS", "STATUS_SUB_QOS"]
+
+LATEST_QOS = qos("latest")
+STATUS_SUB_QOS = qos("status_sub")
+ESTOP_LATCHED_QOS = qos("estop_latched")
+
+
+class BenchNode(Node):
+    """Base of the device nodes and the controller (spun on the EventsExecutor).
+
+    Attributes: ``common`` (:class:`CommonParams`), ``packs``, ``period`` [s],
+    ``rejector``, ``estopped``, ``bench_started``, ``watchdog`` (or None),
+    ``cpu_seconds`` (thread CPU time spent in this node's callbacks) and
+    ``callbacks`` (their count), ``trip_reason`` (the first trip of this node,
+    or None), ``diagnostics`` (:class:`Diagnostics`).
+    """
+
+    uses_events_executor = True
+
+    def __init__(self, node_name: str, **node_kwargs: Any) -> None:
+        super().__init__(node_name, **node_kwargs)
+        self.common: CommonParams = declare_dataclass_parameters(self, CommonParams)
+        try:
+            self.packs = check_packs(self.common.packs)
+        except ValueError as exc:
+            raise NodeParamError("packs", str(exc)) from None
+        self.period = self.common.device_period
+        self.rejector = Rejector(self)
+        self.estopped = False
+        self.cpu_seconds = 0.0
+        self.callbacks = 0
+        self.trip_reason: str | None = None
+        self.bench_started = False
+        self.watchdog: Watchdog | None = None
+        self.estop_latch: EstopLatch | None = None
+        self._estop_pub: Any = None
+        self._status_pub: Any = None
+        self._latch_pub: Any = None
+        self._watched_topics: list[str] = []
+        self.diagnostics = Diagnostics(self, self.diagnostic_report)
+
+    # ----------------------------------------------------------- plumbing
+    def announce(self, detail: str = "") -> None:
+        """Log that the node is up (the first log call of a process costs milliseconds:
+        better here than in the first estop)."""
+        text = f"up: packs {', '.join(self.packs)}, device period {self.period * 1e3:g} ms"
+        self.get_logger().info(text + (f"; {detail}" if detail else ""))
+
+    def now_ns(self) -> int:
+        """Node clock [ns] (sim time when ``use_sim_time``)."""
+        return self.get_clock().now().nanoseconds
+
+    def metered(self, fn: Callable[..., Any]) -> Callable[..., Any]:
+        """``fn`` wrapped to add its thread CPU time to ``cpu_seconds``."""
+        clock = time.thread_time
+
+        def wrapper(*args: Any) -> Any:
+            t0 = clock()
+            try:
+                return fn(*args)
+            finally:
+                self.cpu_seconds += clock() - t0
+                self.callbacks += 1
+        return wrapper
+
+    def subscribe(self, msgtype: type, topic: str, callback: Callable[..., Any],
+                  qos: QoSProfile, raw: bool = False) -> Any:
+        return self.create_subscription(msgtype, topic, self.metered(callback), qos, raw=raw)
+
+    def timer(self, period: float, callback: Callable[[], Any]) -> Any:
+        """A timer on the node's ROS clock (sim time honoured)."""
+        return self.create_timer(period, self.metered(callback), clock=self.get_clock())
+
+    def follow_joint_speed(self, joint: str) -> None:
+        """Keep ``self.speed`` [rad/s] at the velocity of ``joint`` in ``truth/joint_states``
+        (the device's own encoder); bad buffers are rejected."""
+        self.speed = 0.0
+        field = JointField(joint, "velocity")
+
+        def on_truth(raw: bytes) -> None:
+            try:
+                _, self.speed = field.read(raw)
+            except (CdrError, KeyError) as exc:
+                self.rejector.reject(TRUTH_JOINTS, str(exc))
+        self.subscribe(JointState, TRUTH_JOINTS, on_truth, LATEST_QOS, raw=True)
+
+    def subscribe_command(self, topic: str, accept: Callable[[float], None] | None = None) -> Any:
+        """Float64 command topic: values in :func:`command_range` go to ``accept`` (and feed
+        the watchdog), others are rejected."""
+        lo, hi = command_range(topic)
+
+        def on_msg(msg: Float64) -> None:
+            value = msg.data
+            if self.rejector.accept(topic, value, lo, hi):
+                if accept is not None:
+                    accept(value)
+                self.start_bench()
+                if self.watchdog is not None:
+                    self.watchdog.command(self.now_ns())
+        self._watched_topics.append(topic)
+        return self.subscribe(Float64, topic, on_msg, COMMAND_QOS)
+
+    # ---------------------------------------------------------------- estop
+    def subscribe_estop(self) -> Any:
+        """The latched stop state (``internal/estop``): calls :meth:`on_estop` on every change."""
+        def on_msg(msg: Bool) -> None:
+            self._set_estop(bool(msg.data))
+        return self.subscribe(Bool, ESTOP_LATCHED, on_msg, ESTOP_LATCHED_QOS)
+
+    def host_estop_latch(self) -> None:
+        """Be the one subscriber of the public ``estop`` and relay it, latched, on
+        ``internal/estop`` (:class:`~clutch_twin.nodes.safety.EstopLatch`)."""
+        self.estop_latch = latch = EstopLatch()
+        self._latch_pub = self.create_publisher(Bool, ESTOP_LATCHED, ESTOP_LATCHED_QOS)
+
+        def on_msg(msg: Bool) -> None:
+            state = latch.update(bool(msg.data))
+            if state is not None:
+                self._latch_pub.publish(Bool(data=state))
+                self._set_estop(state)      # at once, not one more DDS hop later
+        self.subscribe(Bool, ESTOP, on_msg, COMMAND_QOS)
+
+    def _set_estop(self, active: bool) -> None:
+        if active != self.estopped:
+            self.estopped = active
+            self.get_logger().warning("estop: safe state" if active else "estop released")
+            if self.watchdog is not None:
+                self.watchdog.estop(active)
+            self.on_estop(active)
+
+    def on_estop(self, active: bool) -> None:
+        """Put the device in its safe state (``active``) or release it."""
+
+    # ------------------------------------------------------------- watchdog
+    def follow_commands(self, own_topics: Sequence[str], watchdog: bool = False) -> None:
+        """Listen to every command topic (``own_topics`` the node subscribes itself with
+        :meth:`subscribe_command`) and to ``controller/status``: the first accepted command
+        or a status running starts the bench (:meth:`start_bench`); with ``watchdog`` they
+        and the controller's ``internal/heartbeat`` feed the :class:`Watchdog`."""
+        if watchdog:
+            self.watchdog = Watchdog(self.common.watchdog_timeout)
+            self.subscribe(Header, HEARTBEAT, self._on_heartbeat, qos("heartbeat"))
+        for topic in command_topics(self.packs):
+            if topic not in own_topics:
+                self.subscribe_command(topic)
+        self.subscribe(DiagnosticStatus, STATUS, self._on_controller_status, STATUS_SUB_QOS)
+
+    def _on_heartbeat(self, msg: Header) -> None:
+        if self.watchdog is not None:
+            self.watchdog.heartbeat(self.now_ns())
+
+    def _on_controller_status(self, msg: DiagnosticStatus) -> None:
+        state = status_fields(msg)[0]
+        if state == RUNNING:
+            self.start_bench()
+        if self.watchdog is not None:
+            self.watchdog.status(state, self.now_ns())
+
+    def start_bench(self) -> None:
+        """From now on the models advance (before, they hold their initial state)."""
+        if not self.bench_started:
+            self.bench_started = True
+            self.get_logger().info("bench started: the models advance from their initial state")
+
+    def controller_present(self) -> bool:
+        """A heartbeat or command publisher is in the ROS graph (the controller lives)."""
+        return any(self.count_publishers(t) for t in (HEARTBEAT, *self._watched_topics))
+
+    def check_watchdog(self, now_ns: int) -> None:
+        """Trip when the watchdog has expired (a dead controller, not a starved one)."""
+        wd = self.watchdog
+        if wd is None or not wd.silent(now_ns):
+            return
+        starved = wd.starved
+        silence = wd.check(now_ns, self.controller_present())
+        if silence is not None:
+            self.trip(f"watchdog: no command for {silence:.3f} s")
+        elif wd.starved != starved:
+            self.get_logger().warning(
+                f"watchdog: controller silent for more than {wd.timeout:g} s but still in "
+                "the graph (starved, not dead): no trip")
+
+    # ----------------------------------------------------------- diagnostics
+    def overruns(self) -> Any:
+        """The :class:`~clutch_twin.nodes.schedule.Overruns` of the node's schedule, or None."""
+        schedule = getattr(self, "schedule", None)
+        return schedule.overruns if isinstance(schedule, PeriodSchedule) else None
+
+    def diagnostic_values(self) -> dict[str, Any]:
+        """Node-specific ``/diagnostics`` values (subclasses add theirs)."""
+        return {}
+
+    def diagnostic_report(self) -> Report:
+        """Level, message and values of this node's ``/diagnostics`` status."""
+        sim = bool(self.get_parameter("use_sim_time").value)
+        values: dict[str, Any] = {"time": "sim time" if sim else "real time",
+                                  "device_period": repr(self.period),
+                                  "bench_started": self.bench_started,
+                                  "estop": self.estopped}
+        counters = {"rejected", "cpu_seconds", "callbacks"}
+        over = self.overruns()
+        if over is not None:
+            values.update(periods=self.schedule.index, late_ticks=over.late_ticks,
+                          caught_up_periods=over.caught_up,
+                          max_lag_ms=f"{over.max_lag * 1e3:.3f}")
+            counters |= {"periods", "late_ticks", "caught_up_periods", "max_lag_ms"}
+        rejected = self.rejector.rejected
+        values["rejected"] = sum(rejected.values())
+        for topic, n in sorted(rejected.items()):
+            values[f"rejected.{topic}"] = n
+            counters.add(f"rejected.{topic}")
+        if self.watchdog is not None:
+            values["watchdog"] = self.watchdog.state
+            values["watchdog_starved"] = self.watchdog.starved
+        values["trip"] = self.trip_reason or ""
+        values["cpu_seconds"] = f"{self.cpu_seconds:.3f}"
+        values["callbacks"] = self.callbacks
+        extra = self.diagnostic_values()
+        values.update(extra)
+        counters |= {k for k in extra if k.startswith("count.")}
+        if self.trip_reason is not None:
+            level, message = "ERROR", f"tripped: {self.trip_reason}"
+        elif self.estopped:
+            level, message = "WARN", "estop: safe state"
+        elif over is not None and over.late_ticks:
+            level, message = "WARN", f"overruns: {over.text()}"
+        elif values["rejected"]:
+            level, message = "WARN", f"{values['rejected']} message(s) rejected"
+        else:
+            level, message = "OK", "ok"
+        return level, message, values, frozenset(counters)
+
+    def destroy_node(self) -> None:
+        over = self.overruns()
+        if over is not None and over.late_ticks:
+            log_late(self, f"overruns: {over.text()} (every period integrated)", "warning")
+        try:
+            self.diagnostics.publish()
+        except Exception:  # noqa: BLE001 - the context may be going away
+            pass
+        super().destroy_node()
+
+    # ----------------------------------------------------------------- trip
+    def enable_trips(self) -> None:
+        """Create the ``estop`` and ``controller/status`` publishers :meth:`trip` uses."""
+        self._estop_pub = self.create_publisher(Bool, ESTOP, COMMAND_QOS)
+        self._status_pub = self.create_publisher(DiagnosticStatus, STATUS, STATUS_QOS)
+
+    def trip(self, reason: str) -> None:
+        """Safe state at once, then say why on ``controller/status`` and publish ``estop``
+        (which the latch relays to every device)."""
+        if self.trip_reason is None:
+            self.trip_reason = reason
+        self.get_logger().error(f"tripped: {reason}")
+        if not self.estopped:
+            self.estopped = True
+            if self.watchdog is not None:
+                self.watchdog.estop(True)
+            self.on_estop(True)
+        self._status_pub.publish(device_status(self.get_name(), reason))
+        self._estop_pub.publish(encode_bool(True))
+        self.diagnostics.check()

@@ -1,0 +1,124 @@
+"""Names and QoS of every topic the DDS wiring uses: one ROS-free table.
+
+The public topics (DESIGN §3) take their names from here and their types and
+rates from :mod:`clutch_twin.bag.topics`; the internal ones (``internal/*``,
+which a controller never needs) are documented in :mod:`clutch_twin.nodes.wiring`.
+QoS values are plain data (:class:`QosSpec`); :func:`clutch_twin.nodes.common.qos`
+turns one into an rclpy profile.  No ROS import here.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+__all__ = [
+    "BENCH_INFO", "BRAKE_COMMAND", "BRAKE_TORQUE", "CLAMP_FORCE", "DIAGNOSTICS",
+    "DIAGNOSTICS_TYPE", "ESTOP", "ESTOP_LATCHED", "HEARTBEAT", "HEARTBEAT_TYPE",
+    "MOTOR_TORQUE", "QOS", "QosSpec", "SHAFT_JOINTS", "SHAFT_TOPICS", "SPEED_COMMAND",
+    "STATUS", "TORQUE_LIMIT", "TRUTH_JOINTS", "command_range", "command_topics",
+    "sensor_pressure", "sensor_temperature", "truth_pressure", "truth_temperature",
+    "valve_command",
+]
+
+# ------------------------------------------------------------------ topic names
+
+CLAMP_FORCE = "internal/clamp_force"
+MOTOR_TORQUE = "internal/motor_torque"
+BRAKE_TORQUE = "internal/brake_torque"
+BENCH_INFO = "internal/bench_info"
+#: The latched stop state (std_msgs/Bool, transient-local), relayed from ``estop``.
+ESTOP_LATCHED = "internal/estop"
+#: Liveness of the controller (std_msgs/Header: frame_id = node name, stamp = its clock).
+HEARTBEAT = "internal/heartbeat"
+HEARTBEAT_TYPE = "std_msgs/msg/Header"
+TRUTH_JOINTS = "truth/joint_states"
+ESTOP = "estop"
+STATUS = "controller/status"
+SPEED_COMMAND = "motor/speed_command"
+TORQUE_LIMIT = "motor/torque_limit"
+BRAKE_COMMAND = "brake/current_command"
+SHAFT_TOPICS = {"input": "sensors/torque_speed/input", "output": "sensors/torque_speed/output"}
+SHAFT_JOINTS = {"input": "input_shaft", "output": "output_shaft"}
+#: Health of every node (absolute, as rqt_robot_monitor and Foxglove expect it).
+DIAGNOSTICS = "/diagnostics"
+DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
+
+
+def valve_command(k: str) -> str:
+    return f"valve/{k}/command"
+
+
+def truth_pressure(k: str) -> str:
+    return f"truth/pressure/{k}"
+
+
+def truth_temperature(k: str) -> str:
+    return f"truth/temperature/{k}"
+
+
+def sensor_pressure(k: str) -> str:
+    return f"sensors/pressure/{k}"
+
+
+def sensor_temperature(k: str) -> str:
+    return f"sensors/temperature/{k}"
+
+
+def command_topics(packs: Sequence[str]) -> list[str]:
+    """Every command topic a controller sends, estop excluded."""
+    return [*(valve_command(k) for k in packs), SPEED_COMMAND, TORQUE_LIMIT, BRAKE_COMMAND]
+
+
+def command_range(topic: str) -> tuple[float | None, float | None]:
+    """Accepted ``(lo, hi)`` of a command topic: what a valid shift program may send.
+
+    Valve 0..1 [-]; drive speed any finite value [rad/s] (the drive clips it to
+    its own range, as in the in-process bench); torque limit [N·m] and brake
+    current [A] >= 0 (the brake clips to its rated current).
+    """
+    if topic.startswith("valve/"):
+        return 0.0, 1.0
+    if topic in (TORQUE_LIMIT, BRAKE_COMMAND):
+        return 0.0, None
+    if topic == SPEED_COMMAND:
+        return None, None
+    raise KeyError(f"{topic!r} is not a command topic")
+
+
+# -------------------------------------------------------------------------- QoS
+
+
+@dataclass(frozen=True)
+class QosSpec:
+    """A QoS profile as data: always RELIABLE and KEEP_LAST ``depth``; ``latched`` =
+    TRANSIENT_LOCAL durability (else VOLATILE)."""
+
+    depth: int
+    latched: bool = False
+    doc: str = ""
+
+
+#: Every QoS profile of the wiring, by name (``clutch_twin.nodes.common`` builds them).
+QOS: dict[str, QosSpec] = {
+    "bench": QosSpec(10, doc="every periodic bench publisher (sensors, truth, internal, "
+                             "clock); best-effort subscribers connect too"),
+    "command": QosSpec(10, doc="command topics and the public estop, publishers and "
+                               "subscribers (what `ros2 topic pub` offers by default)"),
+    "status": QosSpec(10, latched=True, doc="controller/status publishers: a late "
+                                            "subscriber still sees the last state"),
+    "status_sub": QosSpec(10, doc="controller/status subscriptions of the nodes: volatile, "
+                                  "compatible with any publisher"),
+    "recorder": QosSpec(1000, doc="the recorder's subscriptions: a deep queue rides out a "
+                                  "slow bag write"),
+    "recorder_latched": QosSpec(1000, latched=True, doc="the recorder's subscription to a "
+                                "topic every publisher offers transient-local"),
+    "info": QosSpec(1, latched=True, doc="internal/bench_info: a late controller still gets "
+                                         "it"),
+    "estop_latched": QosSpec(1, latched=True, doc="internal/estop: a device that (re)joins "
+                                                  "late still sees an active stop"),
+    "latest": QosSpec(1, doc="subscriptions of nodes that hold only the latest value"),
+    "samples": QosSpec(200, doc="sensor-node subscriptions that integrate every truth sample"),
+    "heartbeat": QosSpec(10, doc="internal/heartbeat, publishers and subscribers"),
+    "diagnostics": QosSpec(10, doc="/diagnostics publishers (rqt_robot_monitor subscribes "
+                                   "reliable or best-effort)"),
+}

@@ -1,0 +1,74 @@
+"""``controller/status`` and ``internal/bench_info`` payloads (DiagnosticStatus)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Mapping, Sequence
+
+from clutch_twin.bag.messages import encode_status
+from clutch_twin.bag.topics import STATUS_LEVELS, check_packs
+from clutch_twin.nodes.names import BENCH_INFO
+from clutch_twin.programs.executor import ABORTED
+
+__all__ = ["BenchInfo", "bench_info_status", "device_status", "parse_bench_info",
+           "program_status", "status_fields"]
+
+
+def program_status(program: str, state: str, step: int, step_name: str, reason: str,
+                   hardware_id: str = "controller") -> bytes:
+    """``controller/status`` as ``clutch_twin.bench.recording.BenchRecording.status`` writes it."""
+    level = STATUS_LEVELS["ERROR"] if state == ABORTED else STATUS_LEVELS["OK"]
+    return encode_status(program, level, state, hardware_id,
+                         {"step": str(step), "step_name": step_name, "state": state,
+                          "reason": reason})
+
+
+def device_status(hardware_id: str, reason: str) -> bytes:
+    """The ``controller/status`` a device node publishes when it trips (interlock, watchdog)."""
+    return encode_status("", STATUS_LEVELS["ERROR"], ABORTED, hardware_id,
+                         {"state": ABORTED, "reason": reason})
+
+
+def status_fields(msg: Any) -> tuple[str, str, str]:
+    """``(state, reason, hardware_id)`` of a ``controller/status`` message."""
+    values = {kv.key: kv.value for kv in msg.values}
+    return values.get("state") or msg.message, values.get("reason", ""), msg.hardware_id
+
+
+@dataclass(frozen=True)
+class BenchInfo:
+    """What ``internal/bench_info`` tells a controller: packs, ratios, device period [s]."""
+
+    packs: tuple[str, ...]
+    ratios: Mapping[str, float]
+    device_period: float
+
+
+def bench_info_status(packs: Sequence[str], ratios: Mapping[str, float], device_period: float,
+                      hardware_id: str = "clutch_plant") -> bytes:
+    """Serialized ``internal/bench_info`` (see the module doc)."""
+    values = {"packs": ",".join(packs)}
+    values.update({f"ratio.{k}": repr(float(ratios[k])) for k in packs})
+    values["device_period"] = repr(float(device_period))
+    return encode_status("bench_info", STATUS_LEVELS["OK"], "", hardware_id, values)
+
+
+def parse_bench_info(msg: Any) -> BenchInfo:
+    """:class:`BenchInfo` of an ``internal/bench_info`` message; ValueError naming the key."""
+    values = {kv.key: kv.value for kv in msg.values}
+    if "packs" not in values:
+        raise ValueError(f"{BENCH_INFO}: no value 'packs'")
+    packs = tuple(check_packs([p for p in values["packs"].split(",") if p]))
+    ratios = {}
+    for k in packs:
+        key = f"ratio.{k}"
+        try:
+            ratios[k] = float(values[key])
+        except (KeyError, ValueError):
+            raise ValueError(f"{BENCH_INFO}: {key} missing or not a number: "
+                             f"{values.get(key)!r}") from None
+    try:
+        period = float(values["device_period"])
+    except (KeyError, ValueError):
+        raise ValueError(f"{BENCH_INFO}: device_period missing or not a number: "
+                         f"{values.get('device_period')!r}") from None
+    return BenchInfo(packs, ratios, period)
