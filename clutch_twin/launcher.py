@@ -56,6 +56,8 @@ STATUS_TOPIC = "controller/status"
 FINAL_STATES = ("done", "aborted")
 LAUNCHER_NODE = "_clutch_twin_launcher"
 _PR_SET_PDEATHSIG = 1
+#: Seconds the devices and the recorder keep running after an abort (the bag shows the safe state).
+ABORT_GRACE = 1.0
 
 
 class LaunchError(Exception):
@@ -89,7 +91,8 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
                 record: str | os.PathLike[str] | None = None, controller: bool = True,
                 storage: str = "mcap", *, executables: Sequence[str] | None = None,
                 overrides: Mapping[str, Mapping[str, Any]] | None = None,
-                force: bool = False, sim_time: float | None = None) -> Plan:
+                force: bool = False, sim_time: float | None = None,
+                lockstep: bool = False) -> Plan:
     """Check the inputs and work out the nodes, their stages and parameters.
 
     ``executables`` (default: every device, plus the controller unless
@@ -97,7 +100,10 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
     when ``record`` is given.  Stages: devices and clock; recorder; controller
     and replayer.  ``overrides[exe]`` are extra parameters of node ``exe``.
     ``sim_time`` (a real-time factor) adds ``bench_clock`` publishing /clock at
-    that factor and runs every other node with ``use_sim_time``.
+    that factor and runs every other node with ``use_sim_time``.  ``lockstep``
+    adds ``bench_clock`` too, runs every node on sim time and makes the devices
+    and the controller the participants of the lockstep handshake
+    (:mod:`clutch_twin.nodes.lockstep`, parameter ``lockstep_nodes``).
     """
     from clutch_twin.config import ConfigError, load_params_file, pack_names
 
@@ -116,6 +122,11 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
         raise LaunchError(str(exc)) from None
     if record is not None and "recorder" not in names:
         specs.append(by_name("recorder"))
+    if lockstep and sim_time is not None:
+        raise LaunchError("--lockstep and --sim-time exclude each other (lockstep runs as fast "
+                          "as the slowest device allows)")
+    if lockstep and not any(s.executable == "bench_clock" for s in specs):
+        specs.insert(0, by_name("bench_clock"))
     if sim_time is not None:
         if not sim_time > 0:
             raise LaunchError(f"--sim-time real-time factor must be > 0, got {sim_time}")
@@ -146,6 +157,13 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
         for exe in params:
             if exe != "bench_clock":
                 params[exe]["use_sim_time"] = True
+    if lockstep:
+        participants = [s.executable for s in specs if s.role in ("device", "controller")]
+        for exe in params:
+            if exe != "bench_clock":
+                params[exe]["use_sim_time"] = True
+            if exe == "bench_clock" or exe in participants:
+                params[exe]["lockstep_nodes"] = participants
     for exe, values in (overrides or {}).items():
         if exe not in params:
             raise LaunchError(f"parameters given for {exe!r}, which is not launched "
@@ -233,8 +251,13 @@ def _spawn(name: str, cmd: list[str], nodes: list[NodeSpec], env: Mapping[str, s
 
 
 def stop_children(children: Sequence[Child], timeout: float = 10.0,
-                  term_timeout: float = 3.0) -> None:
-    """SIGINT every running child, SIGTERM after ``timeout`` [s], SIGKILL after ``term_timeout``."""
+                  term_timeout: float = 3.0, idle: Any = None) -> None:
+    """SIGINT every running child, SIGTERM after ``timeout`` [s], SIGKILL after ``term_timeout``.
+
+    ``idle(seconds)`` is called while waiting (default ``time.sleep``; the launcher
+    spins its watcher there, to take the children's final ``/diagnostics``).
+    """
+    idle = idle or time.sleep
     live = [c for c in children if c.proc.poll() is None]
     for sig, wait in ((signal.SIGINT, timeout), (signal.SIGTERM, term_timeout),
                       (signal.SIGKILL, 5.0)):
@@ -252,7 +275,7 @@ def stop_children(children: Sequence[Child], timeout: float = 10.0,
         while live and time.monotonic() < deadline:
             live = [c for c in live if c.proc.poll() is None]
             if live:
-                time.sleep(0.02)
+                idle(0.02)
     for c in children:
         if c.proc.poll() is None:
             c.proc.wait()
@@ -282,6 +305,9 @@ class _Watcher:
         self.executor.add_node(self.node)
         self.state: str | None = None
         self._status_sub: Any = None
+        self._diag_sub: Any = None
+        #: the latest ``/diagnostics`` values per node (hardware_id)
+        self.health: dict[str, dict[str, str]] = {}
 
     def watch_status(self) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus
@@ -292,6 +318,34 @@ class _Watcher:
         qos = QoSProfile(reliability=ReliabilityPolicy.RELIABLE, depth=10)
         self._status_sub = self.node.create_subscription(DiagnosticStatus, STATUS_TOPIC,
                                                          self._on_status, qos, raw=True)
+
+    def watch_diagnostics(self) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+
+        from clutch_twin.nodes.common import qos
+        from clutch_twin.nodes.names import DIAGNOSTICS
+
+        def on_diag(msg: Any) -> None:
+            for st in msg.status:
+                self.health[st.hardware_id] = {kv.key: kv.value for kv in st.values}
+        self._diag_sub = self.node.create_subscription(DiagnosticArray, DIAGNOSTICS, on_diag,
+                                                       qos("diagnostics"))
+
+    def overrun_summary(self) -> str:
+        """One line: the overruns each device node reported last on ``/diagnostics``."""
+        parts = []
+        for name, values in sorted(self.health.items()):
+            if "late_ticks" not in values:
+                continue
+            late = int(values.get("late_ticks", "0") or 0)
+            if late:
+                parts.append(f"{name} {late} late tick(s), {values.get('caught_up_periods')} "
+                             f"period(s) caught up, max lag {values.get('max_lag_ms')} ms")
+            else:
+                parts.append(f"{name} 0")
+        if not parts:
+            return "overruns: no device reported"
+        return "overruns: " + "; ".join(parts)
 
     def status_matched(self) -> bool:
         """True once the status subscription is matched with every publisher in the graph.
@@ -394,20 +448,25 @@ def launch(config: str | os.PathLike[str], program: str | os.PathLike[str] | Non
            executables: Sequence[str] | None = None,
            overrides: Mapping[str, Mapping[str, Any]] | None = None, force: bool = False,
            startup_timeout: float = 60.0, stop_timeout: float = 10.0,
-           log_dir: str | os.PathLike[str] | None = None, sim_time: float | None = None) -> int:
+           log_dir: str | os.PathLike[str] | None = None, sim_time: float | None = None,
+           grace: float = ABORT_GRACE, lockstep: bool = False) -> int:
     """Run the bench as ROS processes until it ends; returns the exit code (module doc).
 
     ``executables``, ``overrides`` and ``force``: see :func:`launch_plan`.
     ``startup_timeout`` [s] bounds the wait for each stage's nodes,
     ``stop_timeout`` [s] the wait after SIGINT before SIGTERM; ``log_dir``
-    sends each child's output to ``<log_dir>/<name>.log`` (default: ours).
+    sends each child's output to ``<log_dir>/<name>.log`` (default: ours);
+    ``grace`` [s]: after an abort (an e-stop, a trip, the abort service) the
+    devices and the recorder keep running this long, so the bag shows the
+    bench reaching its safe state.  At the end one line sums up the overruns
+    the device nodes reported on ``/diagnostics``.
     """
     from clutch_twin.nodes.common import DISCOVERY_RANGE_VAR, env_domain_id
 
     if duration is not None and not duration > 0:
         raise LaunchError(f"--duration must be > 0 s, got {duration}")
     plan = launch_plan(config, program, record, controller, storage, executables=executables,
-                       overrides=overrides, force=force, sim_time=sim_time)
+                       overrides=overrides, force=force, sim_time=sim_time, lockstep=lockstep)
     env = child_env(extra_env)
     if not os.environ.get(DISCOVERY_RANGE_VAR):
         os.environ[DISCOVERY_RANGE_VAR] = env[DISCOVERY_RANGE_VAR]
@@ -421,6 +480,7 @@ def launch(config: str | os.PathLike[str], program: str | os.PathLike[str] | Non
             watcher = _Watcher(env_domain_id(env))
             # whoever publishes controller/status (the controller, or a replayed run)
             watcher.watch_status()
+            watcher.watch_diagnostics()
             override_dir = tempfile.mkdtemp(prefix="clutch_twin_launch_")
             commands = _commands(plan, composed, override_dir)
             if composed:
@@ -441,9 +501,12 @@ def launch(config: str | os.PathLike[str], program: str | os.PathLike[str] | Non
             if code == 0 and signals.received is None:
                 _say(f"up: {', '.join(s.executable for s in plan.specs)}"
                      + (" (one process)" if composed else ""))
-                code = _run(watcher, children, duration, signals)
+                code = _run(watcher, children, duration, signals, grace)
         finally:
-            _stop_in_order(children, stop_timeout)
+            _stop_in_order(children, stop_timeout,
+                           watcher.spin if watcher is not None else None)
+            if watcher is not None and children:
+                _say(watcher.overrun_summary())
             if watcher is not None:
                 watcher.close()
             if override_dir is not None:
@@ -487,14 +550,22 @@ def _wait_up(watcher: _Watcher, children: Sequence[Child], stage: Sequence[NodeS
 
 
 def _run(watcher: _Watcher, children: Sequence[Child], duration: float | None,
-         signals: _Signals) -> int:
+         signals: _Signals, grace: float = 0.0) -> int:
     """Until the program ends, ``duration`` passes, a node exits, or a signal."""
     end = time.monotonic() + duration if duration is not None else None
     while True:
         if signals.received is not None:
             return 0
         if watcher.state in FINAL_STATES:
-            return 0 if watcher.state == "done" else 1
+            if watcher.state == "done":
+                return 0
+            if grace > 0:
+                _say(f"aborted: the bench keeps running {grace:g} s (grace period) so the bag "
+                     "shows its safe state")
+                until = time.monotonic() + grace
+                while time.monotonic() < until and signals.received is None:
+                    watcher.spin(0.05)
+            return 1
         for c in children:
             rc = c.proc.poll()
             if rc is None:
@@ -511,7 +582,7 @@ def _run(watcher: _Watcher, children: Sequence[Child], duration: float | None,
         watcher.spin(0.05)
 
 
-def _stop_in_order(children: Sequence[Child], timeout: float) -> None:
+def _stop_in_order(children: Sequence[Child], timeout: float, idle: Any = None) -> None:
     """Stop sources first (controller, replayer), then devices, the recorder last."""
     rank = {"controller": 0, "replayer": 0, "device": 1, "clock": 1, "recorder": 2}
 
@@ -521,7 +592,7 @@ def _stop_in_order(children: Sequence[Child], timeout: float) -> None:
     for lvl in (0, 1, 2):
         group = [c for c in children if level(c) == lvl]
         if group:
-            stop_children(group, timeout)
+            stop_children(group, timeout, idle=idle)
 
 
 def _check_bag(plan: Plan, code: int) -> int:
@@ -540,30 +611,20 @@ def _check_bag(plan: Plan, code: int) -> int:
 # -------------------------------------------------------------------- composed
 
 
-def _spin_while_ok(executor: Any, stop: threading.Event) -> None:
-    """Spin ``executor`` until ``stop`` is set or its context shuts down."""
-    try:
-        while not stop.is_set() and executor.context.ok():
-            executor.spin_once(timeout_sec=0.05)
-    except Exception:  # noqa: BLE001 - the context went away under us at shutdown
-        pass
-
-
 def composed_main(argv: Sequence[str] | None = None) -> int:
-    """The one process of ``--composed``: every node on one executor.
+    """The one process of ``--composed``: every node in one process.
 
     ``composed --config C --nodes a,b,c --params JSON`` (``{exe: {name: value}}``).
-    Nodes are created in the given order and destroyed in reverse (the
-    recorder, created before the controller, closes its bag after it stopped).
-    Ends on SIGINT/SIGTERM or when a node's ``done()`` is True.
+    Nodes are created in the given order with
+    :func:`~clutch_twin.nodes.table.build_nodes` and run with the lifecycle and
+    shutdown handling of every node executable
+    (:func:`~clutch_twin.nodes.common.run_nodes`): one EventsExecutor for the
+    devices and the controller, one SingleThreadedExecutor thread for the
+    recorder, replayer and clock, destroyed in reverse order (the recorder,
+    created before the controller, closes its bag after it stopped).  Ends on
+    SIGINT/SIGTERM or when a node's ``done()`` is True.
     """
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
-    from clutch_twin.nodes.common import (
-        NodeParamError, ShutdownSignals, ensure_localhost_discovery, make_executor,
-        wants_events_executor)
+    from clutch_twin.nodes.common import run_nodes
     from clutch_twin.nodes.table import build_nodes
 
     parser = argparse.ArgumentParser(prog="clutch_twin.launcher composed")
@@ -571,45 +632,11 @@ def composed_main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--nodes", required=True)
     parser.add_argument("--params", default="{}")
     args = parser.parse_args(argv)
-    ensure_localhost_discovery()
-    nodes: list[Any] = []
-    code = 0
-    with ShutdownSignals() as signals:
-        rclpy.init(args=["composed"], signal_handler_options=SignalHandlerOptions.NO)
-        try:
-            nodes = build_nodes(args.config, rclpy.get_default_context(),
-                                executables=[n for n in args.nodes.split(",") if n],
-                                overrides=json.loads(args.params))
-            # devices and controller on one EventsExecutor (this thread); recorder, replayer
-            # and clock, which need the SingleThreadedExecutor, on a second one in a thread
-            context = rclpy.get_default_context()
-            fast = [n for n in nodes if wants_events_executor(n)]
-            rest = [n for n in nodes if not wants_events_executor(n)]
-            executor = make_executor(context, bool(fast))
-            for node in fast or rest:
-                executor.add_node(node)
-            other = None
-            if fast and rest:
-                other = SingleThreadedExecutor(context=context)
-                for node in rest:
-                    other.add_node(node)
-                threading.Thread(target=_spin_while_ok, args=(other, signals.event), daemon=True).start()
-            finished = [n for n in nodes if callable(getattr(n, "done", None))]
-            while (rclpy.ok() and not signals.event.is_set()
-                   and not any(n.done() for n in finished)):
-                executor.spin_once(timeout_sec=0.1)
-            signals.event.set()
-            code = max([int(getattr(n, "exit_code", 0) or 0) for n in nodes] or [0])
-        except (KeyboardInterrupt, ExternalShutdownException):
-            pass
-        except NodeParamError as exc:
-            sys.stderr.write(f"composed: {exc}\n")
-            code = 2
-        finally:
-            for node in reversed(nodes):
-                node.destroy_node()
-            rclpy.try_shutdown()
-    return code
+    names = [n for n in args.nodes.split(",") if n]
+    overrides = json.loads(args.params)
+    return run_nodes(lambda context: build_nodes(args.config, context, executables=names,
+                                                 overrides=overrides),
+                     ["composed"], name="composed")
 
 
 # ------------------------------------------------------------------------ CLI
@@ -621,7 +648,7 @@ def _launch_command(args: argparse.Namespace) -> int:
                       duration=args.duration, composed=args.composed,
                       controller=not args.no_controller, storage=args.storage,
                       force=args.force, startup_timeout=args.startup_timeout,
-                      sim_time=args.sim_time)
+                      sim_time=args.sim_time, grace=args.grace, lockstep=args.lockstep)
     except LaunchError as exc:
         print(f"clutch-twin launch: error: {exc}", file=sys.stderr)
         return 2
@@ -650,6 +677,13 @@ def add_launch_parser(subparsers: Any) -> argparse.ArgumentParser:
     p.add_argument("--sim-time", type=float, metavar="FACTOR",
                    help="run on simulated time: bench_clock publishes /clock at this real-time "
                         "factor and every node uses it (use_sim_time)")
+    p.add_argument("--lockstep", action="store_true",
+                   help="lockstep time: bench_clock advances /clock one device period only when "
+                        "every device and the controller have published theirs; deterministic, "
+                        "independent of CPU load, as fast as the slowest node allows")
+    p.add_argument("--grace", type=float, default=ABORT_GRACE, metavar="S",
+                   help="after an abort or e-stop keep the devices and the recorder running S "
+                        f"seconds, so the bag shows the safe state (default {ABORT_GRACE:g})")
     p.set_defaults(func=_launch_command)
     return p
 

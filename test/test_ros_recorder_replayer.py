@@ -97,6 +97,8 @@ def test_replayed_bag_is_recorded_with_same_payloads_and_timing(
     assert f"storage_identifier: {storage}" in (out / "metadata.yaml").read_text()
     assert not list(tmp_path.glob(".rec.partial-*"))
     source, recorded = read_raw(src), read_raw(out)
+    # besides the replayed topics, the recorder records /diagnostics (its own health here)
+    assert recorded.pop("/diagnostics")
     assert sorted(recorded) == sorted(source)
     for topic, msgs in source.items():
         assert [raw for _, raw in recorded[topic]] == [raw for _, raw in msgs], topic
@@ -123,7 +125,7 @@ def test_topics_and_remap_select_and_rename_replayed_topics(tmp_path: Path, proc
     assert processes.interrupt(recorder) == 0, processes.log(recorder)
 
     source, recorded = read_raw(src), read_raw(out)
-    assert sorted(recorded) == sorted(["/clock", PRESSURE, new_valve])
+    assert sorted(recorded) == sorted(["/clock", "/diagnostics", PRESSURE, new_valve])
     assert [r for _, r in recorded[new_valve]] == [r for _, r in source[VALVE]]
     assert [r for _, r in recorded[PRESSURE]] == [r for _, r in source[PRESSURE]]
     clock = [M.decode_clock(r) for _, r in recorded["/clock"]]

@@ -76,15 +76,18 @@ def default_typestore() -> Any:
     return get_typestore(Stores.ROS2_JAZZY)
 
 
-def qos_profile(reliability: str = "reliable", depth: int = QOS_DEPTH) -> dict[str, Any]:
+def qos_profile(reliability: str = "reliable", depth: int = QOS_DEPTH,
+                durability: str = "volatile") -> dict[str, Any]:
     """An offered QoS profile as ``ros2 bag record`` (metadata v9) records it."""
     if reliability not in QOS_RELIABILITIES:
         raise BagError(f"qos {reliability!r} is not one of {', '.join(QOS_RELIABILITIES)}")
+    if durability not in ("volatile", "transient_local"):
+        raise BagError(f"durability {durability!r} is not one of volatile, transient_local")
     return {
         "history": "keep_last",
         "depth": depth,
         "reliability": reliability,
-        "durability": "volatile",
+        "durability": durability,
         "deadline": dict(_INFINITE),
         "lifespan": dict(_INFINITE),
         "liveliness": "automatic",
@@ -568,12 +571,14 @@ class BagWriter:
 
     # -- writing -----------------------------------------------------------
 
-    def add_topic(self, name: str, msgtype: str, qos: str = "reliable") -> TopicHandle:
+    def add_topic(self, name: str, msgtype: str, qos: str = "reliable",
+                  durability: str = "volatile") -> TopicHandle:
         """Add topic ``name`` (absolute, e.g. ``/bench/estop``) of type ``msgtype``.
 
         ``qos`` is the offered reliability recorded in the bag (``"reliable"``
-        or ``"best_effort"``), with KEEP_LAST depth 10, volatile, as ros2 bag
-        records a bench publisher.
+        or ``"best_effort"``), with KEEP_LAST depth 10 and ``durability``
+        (``"volatile"`` or ``"transient_local"``), as ros2 bag records a
+        bench publisher.
         """
         if self._closed:
             raise BagError(f"{self.path}: bag is closed, cannot add topic {name!r}")
@@ -583,7 +588,7 @@ class BagWriter:
                            "'/bench/estop'")
         if name in self._topics:
             raise BagError(f"{self.path}: topic {name!r} is added twice")
-        profile = qos_profile(qos)
+        profile = qos_profile(qos, durability=durability)
         if msgtype not in self._schemas:
             if msgtype not in self._typestore.fielddefs:
                 raise BagError(f"{self.path}: message type {msgtype!r} of topic {name!r} is "

@@ -18,7 +18,7 @@ from rclpy.qos import QoSProfile
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Bool, Float64, Header
 
-from clutch_twin.bag.messages import CdrError, encode_bool
+from clutch_twin.bag.messages import CdrError, decode_status, encode_bool, encode_status
 from clutch_twin.bag.topics import check_packs
 from clutch_twin.bench.config_model import CommonParams
 from clutch_twin.nodes.cdr import JointField
@@ -26,6 +26,8 @@ from clutch_twin.nodes.common import (
     COMMAND_QOS, STATUS_QOS, NodeParamError, Rejector, declare_dataclass_parameters, log_late,
     qos)
 from clutch_twin.nodes.diagnostics import Diagnostics, Report
+from clutch_twin.nodes.lockstep import (
+    DONE, JOIN, READY, Handshake, LockstepParams, counted_topic, handshake_topic, parse_message)
 from clutch_twin.nodes.names import (
     ESTOP, ESTOP_LATCHED, HEARTBEAT, STATUS, TRUTH_JOINTS, command_range, command_topics)
 from clutch_twin.nodes.safety import EstopLatch, Watchdog
@@ -51,6 +53,9 @@ class BenchNode(Node):
     """
 
     uses_events_executor = True
+    #: Topics (relative-name prefixes) whose SAME-period messages a lockstep period needs
+    #: (:mod:`clutch_twin.nodes.lockstep`); the others are taken from the previous period.
+    same_period_inputs: tuple[str, ...] = ()
 
     def __init__(self, node_name: str, **node_kwargs: Any) -> None:
         super().__init__(node_name, **node_kwargs)
@@ -72,6 +77,8 @@ class BenchNode(Node):
         self._status_pub: Any = None
         self._latch_pub: Any = None
         self._watched_topics: list[str] = []
+        self.lockstep: Handshake | None = None
+        self._init_lockstep(node_name)
         self.diagnostics = Diagnostics(self, self.diagnostic_report)
 
     # ----------------------------------------------------------- plumbing
@@ -82,7 +89,10 @@ class BenchNode(Node):
         self.get_logger().info(text + (f"; {detail}" if detail else ""))
 
     def now_ns(self) -> int:
-        """Node clock [ns] (sim time when ``use_sim_time``)."""
+        """Node clock [ns] (sim time when ``use_sim_time``; in lockstep the handshake's
+        clock, the period ``bench_clock`` last announced)."""
+        if self.lockstep is not None:
+            return self._ls_clock_ns
         return self.get_clock().now().nanoseconds
 
     def metered(self, fn: Callable[..., Any]) -> Callable[..., Any]:
@@ -100,11 +110,163 @@ class BenchNode(Node):
 
     def subscribe(self, msgtype: type, topic: str, callback: Callable[..., Any],
                   qos: QoSProfile, raw: bool = False) -> Any:
+        ls = self.lockstep
+        if ls is not None and counted_topic(topic):
+            full = self.resolve_topic_name(topic)
+            ls.listen([full])
+            self._ls_inputs.append((topic, full))
+            inner, count, poke = callback, ls.count_received, self._ls_poke
+
+            def callback(*args: Any) -> None:  # noqa: F811 - counted, then the period may run
+                count(full)
+                inner(*args)
+                poke()
         return self.create_subscription(msgtype, topic, self.metered(callback), qos, raw=raw)
+
+    def create_publisher(self, msg_type: Any, topic: str, qos_profile: Any,
+                         **kwargs: Any) -> Any:
+        """rclpy's, counting the messages of lockstep-counted topics in lockstep mode."""
+        pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+        ls = getattr(self, "lockstep", None)
+        if ls is not None and counted_topic(topic):
+            return _Counted(pub, ls)
+        return pub
 
     def timer(self, period: float, callback: Callable[[], Any]) -> Any:
         """A timer on the node's ROS clock (sim time honoured)."""
         return self.create_timer(period, self.metered(callback), clock=self.get_clock())
+
+    def period_timer(self, callback: Callable[[], Any]) -> Any:
+        """The device-period timer running ``callback``; in lockstep no timer: the handshake
+        runs ``callback`` whenever a period may have become ready (it then runs at most one
+        period per call, through ``self.schedule``)."""
+        if self.lockstep is None:
+            return self.timer(self.period, callback)
+        self._period_fn = self.metered(callback)
+        return None
+
+    # ------------------------------------------------------------- lockstep
+    def _init_lockstep(self, node_name: str) -> None:
+        params: LockstepParams = declare_dataclass_parameters(self, LockstepParams)
+        self.lockstep_nodes = list(params.lockstep_nodes)
+        if node_name not in self.lockstep_nodes:
+            return                      # real time, or free on sim time
+        self.lockstep = Handshake(node_name, int(round(self.period * 1e9)))
+        self._ls_clock_ns = 0
+        self._ls_inputs: list[tuple[str, str]] = []
+        self._ls_subs: dict[str, Any] = {}
+        self._ls_pub: Any = None
+        self._period_fn: Callable[[], Any] | None = None
+        self._ls_follower: PeriodSchedule | None = None
+        self._ls_busy = False
+        self._ls_topic_subs: dict[str, Any] = {}
+        self._ls_subs["bench_clock"] = self.create_subscription(
+            DiagnosticStatus, handshake_topic("bench_clock"), self.metered(self._ls_on_report),
+            qos("lockstep"), raw=True)
+
+    def _ls_schedule(self) -> PeriodSchedule:
+        sched = getattr(self, "schedule", None)
+        if not isinstance(sched, PeriodSchedule):
+            if self._ls_follower is None:
+                self._ls_follower = PeriodSchedule(self.period)
+            sched = self._ls_follower
+        if sched.gate is None:
+            sched.gate = self.lockstep.ready
+        return sched
+
+    def _ls_on_report(self, raw: bytes) -> None:
+        try:
+            st = decode_status(raw)
+            kind, number = parse_message(st["message"])
+        except (CdrError, ValueError) as exc:
+            self.rejector.reject("internal/lockstep", str(exc))
+            return
+        who = st["hardware_id"]
+        if who == "bench_clock":
+            if kind == JOIN:
+                self._ls_join(number)
+            elif kind == DONE:
+                self._ls_clock_ns = max(self._ls_clock_ns, number)
+                self._ls_poke()
+        elif kind == DONE:
+            try:
+                counts = {t: int(n) for t, n in st["values"].items()}
+            except ValueError as exc:
+                self.rejector.reject("internal/lockstep", str(exc))
+                return
+            self.lockstep.report(who, number, counts)
+            self._ls_poke()
+
+    def _ls_join(self, round_: int) -> None:
+        """Answer a join round: ready once every input and producer is matched."""
+        ls = self.lockstep
+        if self._ls_pub is None:
+            self._ls_pub = super().create_publisher(
+                DiagnosticStatus, handshake_topic(self.get_name()), qos("lockstep"))
+        if self._ls_schedule().start_ns is not None:
+            return
+        ok = True
+        producers: set[str] = set()
+        same: set[str] = set()
+        ns = self.get_namespace()
+        subs = {s.topic_name: s for s in self.subscriptions}
+        for rel, full in self._ls_inputs:
+            infos = self.get_publishers_info_by_topic(full)
+            same_period = rel.startswith(self.same_period_inputs) if self.same_period_inputs \
+                else False
+            if not infos:
+                ok = ok and not same_period
+                continue
+            sub = subs.get(full)
+            if sub is not None and sub.get_publisher_count() < len(infos):
+                ok = False
+            for info in infos:
+                if (info.node_name in self.lockstep_nodes and info.node_name != self.get_name()
+                        and info.node_namespace == ns):
+                    producers.add(info.node_name)
+                    if same_period:
+                        same.add(info.node_name)
+        for p in producers:
+            sub = self._ls_subs.get(p)
+            if sub is None:
+                sub = self._ls_subs[p] = self.create_subscription(
+                    DiagnosticStatus, handshake_topic(p), self.metered(self._ls_on_report),
+                    qos("lockstep"), raw=True)
+            if sub.get_publisher_count() < 1:
+                ok = False
+        ls.producers, ls.same_period = producers, same
+        if ok:
+            self._ls_pub.publish(encode_status("lockstep", 0, f"{READY} {round_}",
+                                               self.get_name(),
+                                               {"producers": ",".join(sorted(producers))}))
+
+    def _ls_done(self, stamp_ns: int) -> None:
+        self._ls_pub.publish(encode_status(
+            "lockstep", 0, f"{DONE} {stamp_ns}", self.get_name(),
+            {t: str(n) for t, n in self.lockstep.sent.items()}))
+
+    def _ls_poke(self) -> None:
+        """Run every period that has become ready, reporting each (lockstep only)."""
+        if self.lockstep is None or self._ls_busy or self._ls_pub is None:
+            return
+        self._ls_busy = True
+        try:
+            sched = self._ls_schedule()
+            while True:
+                started = sched.start_ns is not None
+                before = sched.index
+                if self._period_fn is not None:
+                    self._period_fn()
+                elif sched.due(self.now_ns()):
+                    sched.next_stamp()
+                if not started and sched.start_ns is not None:
+                    self._ls_done(sched.start_ns)
+                elif sched.index != before:
+                    self._ls_done(sched.stamp_ns)
+                else:
+                    break
+        finally:
+            self._ls_busy = False
 
     def follow_joint_speed(self, joint: str) -> None:
         """Keep ``self.speed`` [rad/s] at the velocity of ``joint`` in ``truth/joint_states``
@@ -234,6 +396,8 @@ class BenchNode(Node):
                                   "estop": self.estopped}
         counters = {"rejected", "cpu_seconds", "callbacks"}
         over = self.overruns()
+        if self.lockstep is not None:
+            values["time"] = "lockstep"
         if over is not None:
             values.update(periods=self.schedule.index, late_ticks=over.late_ticks,
                           caught_up_periods=over.caught_up,
@@ -295,3 +459,19 @@ class BenchNode(Node):
         self._status_pub.publish(device_status(self.get_name(), reason))
         self._estop_pub.publish(encode_bool(True))
         self.diagnostics.check()
+
+
+class _Counted:
+    """A publisher whose messages the lockstep handshake counts."""
+
+    def __init__(self, pub: Any, handshake: Handshake) -> None:
+        self._pub = pub
+        self._count = handshake.count_sent
+        self._topic = pub.topic_name
+
+    def publish(self, msg: Any) -> None:
+        self._pub.publish(msg)
+        self._count(self._topic)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._pub, name)

@@ -46,6 +46,8 @@ TRUTH_TEMPERATURE_RATE = 100.0  # Hz (DESIGN §3)
 class ClutchPlant(BenchNode):
     """The drivetrain plant, advanced with the node clock; the source of the truth topics."""
 
+    same_period_inputs = ("internal/",)   # lockstep: the valve, drive and brake of this period
+
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         self.params: PlantParams = declare_dataclass_parameters(self, PlantParams)
@@ -87,7 +89,7 @@ class ClutchPlant(BenchNode):
         self._info_pub.publish(bench_info_status(
             self.packs, {k: p.ratio for k, p in self.pack_params.items()}, self.period,
             self.get_name()))
-        self._timer = self.timer(self.period, self._tick)
+        self._timer = self.period_timer(self._tick)
         self.announce(f"{self.plant.substeps} physics substeps per period")
 
     # ------------------------------------------------------------ callbacks

@@ -40,7 +40,7 @@ from clutch_twin.physics.params import ParamError, check_bounds
 __all__ = [
     "BENCH_QOS", "COMMAND_QOS", "RECORDER_QOS", "STATUS_QOS", "NAMESPACE",
     "NodeParamError", "Rejector", "qos", "reliable_qos", "declare_dataclass_parameters", "localhost_env", "log_late",
-    "ShutdownSignals", "message_class", "run_node", "spin_node",
+    "ShutdownSignals", "message_class", "run_node", "run_nodes", "spin_node", "spin_nodes",
 ]
 
 #: The bench namespace of DESIGN §3 (nodes are started with ``__ns:=/bench``).
@@ -382,14 +382,56 @@ def spin_node(node: Node, context: Context | None = None,
 
     The executor is chosen by :func:`wants_events_executor`.
     """
-    executor = make_executor(context or node.context, wants_events_executor(node))
-    executor.add_node(node)
+    spin_nodes([node], context, until, period)
+
+
+def _spin_while(executor: Any, stop: threading.Event) -> None:
+    """Spin ``executor`` until ``stop`` is set or its context shuts down (a thread)."""
+    try:
+        while not stop.is_set() and executor.context.ok():
+            executor.spin_once(timeout_sec=0.05)
+    except Exception:  # noqa: BLE001 - the context went away under us at shutdown
+        pass
+
+
+def spin_nodes(nodes: Sequence[Node], context: Context | None = None,
+               until: Callable[[], bool] | None = None, period: float = 0.1) -> None:
+    """Spin ``nodes`` until shutdown or ``until()`` (checked at least every ``period`` [s]).
+
+    Nodes that want the EventsExecutor (:func:`wants_events_executor`) share
+    one in this thread; the others (recorder, replayer, clock) share a
+    SingleThreadedExecutor, in a second thread when both kinds are present.
+    """
+    if not nodes:
+        return
+    context = context or nodes[0].context
+    fast = [n for n in nodes if wants_events_executor(n)]
+    rest = [n for n in nodes if not wants_events_executor(n)]
+    executor = make_executor(context, bool(fast))
+    main = fast or rest
+    for node in main:
+        executor.add_node(node)
+    stop = threading.Event()
+    other = thread = None
+    if fast and rest:
+        other = SingleThreadedExecutor(context=context)
+        for node in rest:
+            other.add_node(node)
+        thread = threading.Thread(target=_spin_while, args=(other, stop), daemon=True)
+        thread.start()
     try:
         while executor.context.ok() and not (until is not None and until()):
             executor.spin_once(timeout_sec=period)
     finally:
-        executor.remove_node(node)
-        executor.shutdown(timeout_sec=0)
+        stop.set()
+        if thread is not None:
+            thread.join(5.0)
+        for ex, group in ((executor, main), (other, rest if other is not None else [])):
+            if ex is None:
+                continue
+            for node in group:
+                ex.remove_node(node)
+            ex.shutdown(timeout_sec=0)
 
 
 def run_node(node_factory: Callable[..., Node], args: Sequence[str] | None = None) -> int:
@@ -403,25 +445,38 @@ def run_node(node_factory: Callable[..., Node], args: Sequence[str] | None = Non
     ``rclpy.try_shutdown()``.  Exit codes: 0 normal (or the node's
     ``exit_code`` attribute), 2 invalid parameters, 1 other errors.
     """
+    return run_nodes(lambda context: [node_factory()], args)
+
+
+def run_nodes(nodes_factory: Callable[[Context], Sequence[Node]],
+              args: Sequence[str] | None = None, name: str | None = None) -> int:
+    """:func:`run_node` for several nodes in one process (the composed bench).
+
+    ``nodes_factory(context)`` creates them (destroying what it made on an
+    error); they are spun by :func:`spin_nodes` until a signal or until any
+    node's ``done()`` is True, then destroyed in reverse order (a recorder
+    created before the controller closes its bag after it) and the context
+    shut down.  The exit code is the highest ``exit_code`` of the nodes.
+    """
     ensure_localhost_discovery()
     argv = list(sys.argv if args is None else args)
-    node: Node | None = None
+    nodes: list[Node] = []
     code = 0
     with ShutdownSignals() as signals:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
         try:
-            node = node_factory()
-            done = getattr(node, "done", None)
-            finished = done if callable(done) else (lambda: False)
-            spin_node(node, until=lambda: signals.event.is_set() or finished())
-            code = int(getattr(node, "exit_code", 0) or 0)
+            nodes = list(nodes_factory(rclpy.get_default_context()))
+            finished = [n for n in nodes if callable(getattr(n, "done", None))]
+            spin_nodes(nodes, until=lambda: signals.event.is_set()
+                       or any(n.done() for n in finished))
+            code = max([int(getattr(n, "exit_code", 0) or 0) for n in nodes] or [0])
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except NodeParamError as exc:
-            sys.stderr.write(f"{_exe_name(argv)}: {exc}\n")
+            sys.stderr.write(f"{name or _exe_name(argv)}: {exc}\n")
             code = 2
         finally:
-            if node is not None:
+            for node in reversed(nodes):
                 node.destroy_node()
             rclpy.try_shutdown()
     return code

@@ -52,7 +52,8 @@ from clutch_twin.nodes.common import (
 from clutch_twin.nodes.wiring import (
     BENCH_INFO, BRAKE_COMMAND, HEARTBEAT, INFO_QOS, LATEST_QOS, SHAFT_TOPICS, SPEED_COMMAND, STATUS,
     STATUS_SUB_QOS, TORQUE_LIMIT, BenchInfo, BenchNode, JointStateDecoder, parse_bench_info,
-    program_status, sensor_pressure, sensor_temperature, status_fields, valve_command)
+    PeriodSchedule, program_status, sensor_pressure, sensor_temperature, status_fields,
+    valve_command)
 from clutch_twin.programs.executor import (
     ABORTED, IDLE, RUNNING, Commands, Measurements, ProgramExecutor)
 from clutch_twin.programs.schema import Program, ProgramError, load_program
@@ -63,6 +64,8 @@ _NS = 1_000_000_000
 
 class Controller(BenchNode):
     """Shift-program controller on the measured sensor topics."""
+
+    same_period_inputs = ("sensors/",)   # lockstep: the readings of this period
 
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
@@ -104,6 +107,12 @@ class Controller(BenchNode):
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self._program_timer = self.timer(1.0 / self.params.rate, self._tick)
         self._program_timer.cancel()
+        if self.lockstep is not None:
+            # lockstep: the program advances in the handshake, every `every`-th device period
+            self.schedule = PeriodSchedule(self.period)
+            self._every = max(1, int(round(1.0 / (self.params.rate * self.period))))
+            self._start_index = 0
+            self._lockstep_timer = self.period_timer(self._lockstep_period)
         self._status_timer = self.timer(1.0 / self.params.status_rate, self._status_tick)
         # the watchdog's heartbeat: own timer, own topic, whatever the program does
         self._heartbeat_pub = self.create_publisher(Header, HEARTBEAT, qos("heartbeat"))
@@ -149,7 +158,10 @@ class Controller(BenchNode):
         self.program_executor.start(now / _NS)
         self.started = True
         self.get_logger().info(f"program {self.program.name!r} started")
-        self._program_timer.reset()
+        if self.lockstep is None:
+            self._program_timer.reset()
+        else:
+            self._start_index = self.schedule.index
         self._step(now, force_commands=True)
         return None
 
@@ -286,12 +298,26 @@ class Controller(BenchNode):
         self._heartbeat.stamp = self.get_clock().now().to_msg()
         self._heartbeat_pub.publish(self._heartbeat)
 
+    def _autostart_due(self) -> bool:
+        return (not self.started and self.params.autostart and self.program is not None
+                and self.ready and not self.estopped)
+
     def _status_tick(self) -> None:
-        if (not self.started and self.params.autostart and self.program is not None
-                and self.ready and not self.estopped):
+        if self.lockstep is None and self._autostart_due():
             self.start()
             return
         self._publish_status()
+
+    def _lockstep_period(self) -> None:
+        """One device period of the lockstep handshake: start, or one program update."""
+        if not self.schedule.due(self.now_ns()):
+            return
+        self.schedule.next_stamp()
+        if self._autostart_due():
+            self.start()
+        elif (self.program_executor is not None and self.state == RUNNING
+              and (self.schedule.index - self._start_index) % self._every == 0):
+            self._step(self.schedule.stamp_ns)
 
     def _step(self, now: int, force_commands: bool = False) -> None:
         ex = self.program_executor

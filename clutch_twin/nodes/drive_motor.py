@@ -46,7 +46,7 @@ class DriveMotorNode(BenchNode):
         self.follow_commands([SPEED_COMMAND, TORQUE_LIMIT], watchdog=True)
         self.subscribe_estop()
         self.follow_joint_speed("motor")
-        self._timer = self.timer(self.period, self._tick)
+        self._timer = self.period_timer(self._tick)
         self.announce(f"{self.params.motor_type} drive")
 
     # ------------------------------------------------------------ callbacks

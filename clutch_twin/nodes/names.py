@@ -121,4 +121,6 @@ QOS: dict[str, QosSpec] = {
     "heartbeat": QosSpec(10, doc="internal/heartbeat, publishers and subscribers"),
     "diagnostics": QosSpec(10, doc="/diagnostics publishers (rqt_robot_monitor subscribes "
                                    "reliable or best-effort)"),
+    "lockstep": QosSpec(1000, doc="internal/lockstep/<node> (the lockstep handshake): no "
+                                  "report may be lost"),
 }

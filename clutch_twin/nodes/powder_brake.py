@@ -47,7 +47,7 @@ class PowderBrakeNode(BenchNode):
         self.follow_commands([BRAKE_COMMAND])
         self.subscribe_estop()
         self.follow_joint_speed("brake")
-        self._timer = self.timer(self.period, self._tick)
+        self._timer = self.period_timer(self._tick)
         self.announce()
 
     # ------------------------------------------------------------ callbacks

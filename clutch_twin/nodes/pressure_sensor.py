@@ -27,6 +27,8 @@ SEED = 0
 class PressureSensor(BenchNode):
     """One pressure sensor per pack, driven by the truth pressure streams."""
 
+    same_period_inputs = ("truth/",)
+
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         self.params: PressureSensorParams = declare_dataclass_parameters(

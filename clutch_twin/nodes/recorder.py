@@ -11,7 +11,14 @@ What it records (parameter ``topics``):
   namespace), subscribed as soon as their type is known (table or graph).
 
 Subscriptions are reliable (:data:`~clutch_twin.nodes.common.RECORDER_QOS`,
-KEEP_LAST 1000) unless a discovered topic is offered best-effort only, and
+KEEP_LAST 1000) unless a discovered topic is offered best-effort only;
+transient-local for topics every publisher offers so (``controller/status``
+from the start, a latched message sent before the recorder subscribed is
+still recorded; a discovered topic when all its publishers are latched), and
+the bag's metadata says so (``offered_qos_profiles`` durability); a
+volatile publisher appearing on such a topic makes the subscription volatile
+again (DDS would not match it).  ``/diagnostics`` is recorded too (the bag
+says how faithful the run was: each node's overruns).  The subscriptions are
 *serialized* (``raw=True``): nothing is deserialized, the CDR bytes go to
 :class:`clutch_twin.bag.writer.BagWriter` as received.  A topic enters the bag
 with its first message.
@@ -44,19 +51,27 @@ from typing import Any, Callable, Sequence
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from clutch_twin.bag.topics import bench_topics, check_packs
 from clutch_twin.bag.writer import BagError, BagWriter, TopicHandle
 from clutch_twin.nodes.common import (
-    RECORDER_QOS, NodeParamError, declare_dataclass_parameters, log_late, message_class,
+    RECORDER_QOS, NodeParamError, declare_dataclass_parameters, log_late, message_class, qos,
     run_node)
+from clutch_twin.nodes.diagnostics import Diagnostics, Report
+from clutch_twin.nodes.names import DIAGNOSTICS, DIAGNOSTICS_TYPE, STATUS
 from clutch_twin.physics.params import param
 
 NODE_NAME = "recorder"
 
 #: Topics never recorded (every node has them).
 IGNORED_TOPICS = frozenset({"/rosout", "/parameter_events"})
+
+#: Subscription for topics whose every publisher offers transient-local.
+RECORDER_LATCHED_QOS = qos("recorder_latched")
+
+#: Bench topics published transient-local (subscribed so from the start).
+LATCHED_TOPICS = frozenset({STATUS})
 
 
 @dataclass
@@ -114,6 +129,8 @@ class Recorder(Node):
             except ValueError as exc:
                 raise NodeParamError("packs", str(exc)) from None
             known = {self.resolve_topic_name(s.name): s.msgtype for s in specs}
+            known[DIAGNOSTICS] = DIAGNOSTICS_TYPE
+        latched = {self.resolve_topic_name(t) for t in LATCHED_TOPICS}
         try:
             self._explicit = {self.resolve_topic_name(t) for t in p.topics}
         except Exception as exc:  # noqa: BLE001 - rclpy raises its own invalid-name types
@@ -129,16 +146,21 @@ class Recorder(Node):
         self._handles: dict[str, TopicHandle | None] = {}
         self._subs: dict[str, Any] = {}
         self._types: dict[str, str] = {}
+        self._durability: dict[str, str] = {}
         self._polled = _Polled()
         self._warned: set[str] = set()
         self.counts: dict[str, int] = {}
+        self.bytes = 0
+        self.flushes = 0
         wanted = self._explicit if self._explicit else set(known)
         for name in sorted(wanted):
             if name in known:
-                self._subscribe(name, known[name], RECORDER_QOS)
+                self._subscribe(name, known[name], RECORDER_LATCHED_QOS if name in latched
+                                else RECORDER_QOS)
         self._poll_timer = self.create_timer(p.poll_period, self.poll)
         self._flush_timer = self.create_timer(p.flush_period, self.flush)
         self._discovery_timer = self.create_timer(p.discovery_period, self.discover)
+        self.diagnostics = Diagnostics(self, self._diagnostic_report)
         self.get_logger().info(
             f"recording {len(self._subs)} topic(s) into {self.output} ({p.storage}), "
             "discovering more every "
@@ -160,7 +182,19 @@ class Recorder(Node):
         return sorted(self._subs)
 
     def discover(self) -> None:
-        """Subscribe to wanted topics that appeared in the graph since the last poll."""
+        """Subscribe to wanted topics that appeared in the graph since the last poll.
+
+        A transient-local subscription that a volatile publisher cannot match
+        (DDS rule) is made volatile again, so that publisher is recorded too.
+        """
+        for name, sub in list(self._subs.items()):
+            if (sub is not None and self._durability.get(name) == "transient_local"
+                    and any(i.qos_profile.durability != DurabilityPolicy.TRANSIENT_LOCAL
+                            for i in self.get_publishers_info_by_topic(name))):
+                self.destroy_subscription(sub)
+                self._warn_once(name + "#qos", f"{name}: a publisher offers volatile "
+                                "durability; recording it volatile")
+                self._subscribe(name, self._types[name], RECORDER_QOS)
         for name, types in self.get_topic_names_and_types():
             if name in self._subs or name in IGNORED_TOPICS or not self.wants(name):
                 continue
@@ -171,8 +205,13 @@ class Recorder(Node):
             self._subscribe(name, types[0], self._qos_for(name))
 
     def _qos_for(self, topic: str) -> QoSProfile:
-        """Reliable, unless every publisher of ``topic`` offers best-effort only."""
+        """Reliable, unless every publisher of ``topic`` offers best-effort only;
+        transient-local when every publisher offers it (a latched message is recorded)."""
         infos = self.get_publishers_info_by_topic(topic)
+        if infos and all(i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+                         and i.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+                         for i in infos):
+            return RECORDER_LATCHED_QOS
         if infos and all(i.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
                          for i in infos):
             return QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -188,6 +227,8 @@ class Recorder(Node):
             self._subs[topic] = None
             return
         self._types[topic] = msgtype
+        self._durability[topic] = ("transient_local" if qos.durability
+                                   == DurabilityPolicy.TRANSIENT_LOCAL else "volatile")
         self._subs[topic] = self.create_subscription(
             cls, topic, self._callback(topic, msgtype), qos, raw=True,
             callback_group=self._polled)
@@ -223,7 +264,8 @@ class Recorder(Node):
         handle = self._handles.get(topic, False)
         if handle is False:
             try:
-                handle = bag.add_topic(topic, msgtype)
+                handle = bag.add_topic(topic, msgtype,
+                                       durability=self._durability.get(topic, "volatile"))
             except BagError as exc:
                 self._warn_once(topic, f"{topic}: not recorded: {exc}")
                 handle = None
@@ -237,11 +279,13 @@ class Recorder(Node):
             stamp = self.get_clock().now().nanoseconds
         bag.write(handle, stamp, data)
         self.counts[topic] = self.counts.get(topic, 0) + 1
+        self.bytes += len(data)
 
     def flush(self) -> None:
         """Put everything received so far on disk."""
         if self._bag is not None:
             self._bag.flush()
+            self.flushes += 1
 
     def close(self) -> None:
         """Finish the bag (metadata.yaml, rename to ``output``); idempotent."""
@@ -261,6 +305,13 @@ class Recorder(Node):
             self.close()
         finally:
             super().destroy_node()
+
+    def _diagnostic_report(self) -> Report:
+        values = {"output": self.output, "topics": len(self.counts),
+                  "messages": sum(self.counts.values()), "bytes": self.bytes,
+                  "flushes": self.flushes, "open": self._bag is not None}
+        return "OK", "recording" if self._bag is not None else "closed", values, frozenset(
+            {"messages", "bytes", "flushes", "topics"})
 
     def _warn_once(self, key: str, text: str) -> None:
         if key not in self._warned:

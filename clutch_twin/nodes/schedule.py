@@ -8,6 +8,7 @@ tick that had to catch up is an *overrun*, counted in :class:`Overruns`.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Callable
 
 __all__ = ["Overruns", "PeriodSchedule", "StampClock"]
 
@@ -49,11 +50,13 @@ class PeriodSchedule:
     returns every elapsed period and counts the overrun in ``overruns``.
     """
 
-    def __init__(self, period: float) -> None:
+    def __init__(self, period: float, gate: Callable[[int], bool] | None = None) -> None:
         self.period_ns = int(round(period * _NS))
         self.start_ns: int | None = None
         self.index = 0
         self.overruns = Overruns()
+        #: lockstep: ``gate(stamp_ns)`` says whether the next period may run (one at a time)
+        self.gate = gate
 
     @property
     def late_ticks(self) -> int:
@@ -66,6 +69,9 @@ class PeriodSchedule:
                 return 0
             self.start_ns = now_ns
             return 0
+        if self.gate is not None:
+            nxt = self.start_ns + (self.index + 1) * self.period_ns
+            return 1 if now_ns >= nxt and self.gate(nxt) else 0
         n = (now_ns - self.start_ns) // self.period_ns - self.index
         if n <= 0:
             return 0

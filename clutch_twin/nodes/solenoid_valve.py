@@ -46,7 +46,7 @@ class SolenoidValve(BenchNode):
             self.subscribe_command(topic, self._valve_setter(k))
         self.follow_commands(own, watchdog=True)
         self.subscribe_estop()
-        self._timer = self.timer(self.period, self._tick)
+        self._timer = self.period_timer(self._tick)
         self.announce()
 
     # ------------------------------------------------------------ callbacks

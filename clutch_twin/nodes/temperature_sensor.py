@@ -17,7 +17,7 @@ from sensor_msgs.msg import Temperature
 from clutch_twin.bag.messages import CdrError, decode_temperature, encode_temperature
 from clutch_twin.nodes.common import BENCH_QOS, declare_dataclass_parameters, run_node
 from clutch_twin.nodes.wiring import (
-    SAMPLES_QOS, BenchNode, StampClock, sensor_temperature, truth_temperature)
+    SAMPLES_QOS, BenchNode, PeriodSchedule, StampClock, sensor_temperature, truth_temperature)
 from clutch_twin.physics.sensors import TemperatureSensorParams, temperature_sensor
 
 NODE_NAME = "temperature_sensor"
@@ -26,6 +26,8 @@ SEED = 0
 
 class TemperatureSensor(BenchNode):
     """One IR temperature sensor per pack; readings at ``rate`` from a timer."""
+
+    same_period_inputs = ("truth/",)
 
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
@@ -39,7 +41,12 @@ class TemperatureSensor(BenchNode):
         for k in self.packs:
             self.subscribe(Temperature, truth_temperature(k), self._handler(k), SAMPLES_QOS,
                            raw=True)
-        self._timer = self.timer(1.0 / self.params.rate, self._tick)
+        if self.lockstep is None:
+            self._timer = self.timer(1.0 / self.params.rate, self._tick)
+        else:   # lockstep: readings in the handshake, every `every`-th device period
+            self.schedule = PeriodSchedule(self.period)
+            self._every = max(1, int(round(1.0 / (self.params.rate * self.period))))
+            self._timer = self.period_timer(self._lockstep_tick)
         self.announce(f"{self.params.rate:g} Hz")
 
     def _handler(self, k: str) -> Callable[[bytes], None]:
@@ -62,8 +69,16 @@ class TemperatureSensor(BenchNode):
             sensor.update(dt, temperature)
         return on_truth
 
+    def _lockstep_tick(self) -> None:
+        if self.schedule.due(self.now_ns()):
+            stamp = self.schedule.next_stamp()
+            if self.schedule.index % self._every == 0:
+                self._publish(stamp)
+
     def _tick(self) -> None:
-        stamp = self.now_ns()
+        self._publish(self.now_ns())
+
+    def _publish(self, stamp: int) -> None:
         for k, sensor in self.sensors.items():
             if sensor.value is not None:
                 self._pubs[k].publish(encode_temperature(stamp, sensor.read()))

@@ -29,6 +29,8 @@ SEED = 0
 class TorqueSpeedSensor(BenchNode):
     """Input and output shaft torque/speed sensors, driven by the truth stream."""
 
+    same_period_inputs = ("truth/",)
+
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         self.params: TorqueSpeedSensorParams = declare_dataclass_parameters(
