@@ -9,7 +9,8 @@
   SIGTERM, SIGKILL) at teardown: no orphans after a failed test;
 * :func:`ros_context`: an own ``rclpy.context.Context`` on the test's domain,
   always shut down;
-* :func:`spin_until`, :func:`wait_until`: bounded waits.
+* :func:`spin_until`, :func:`wait_until`: bounded waits;
+* :func:`cpu_hog`: busy-loop processes that load the machine for a bounded time.
 """
 from __future__ import annotations
 
@@ -164,3 +165,22 @@ def spin_until(executor: Any, predicate: Callable[[], bool], timeout: float) -> 
             return False
         executor.spin_once(timeout_sec=0.05)
     return True
+
+
+_HOG = "import sys, time\nend = time.monotonic() + float(sys.argv[1])\nwhile time.monotonic() < end:\n    pass\n"
+
+
+@contextlib.contextmanager
+def cpu_hog(processes: int = 2, seconds: float = 240.0) -> Iterator[list[subprocess.Popen[bytes]]]:
+    """``processes`` busy-loop processes (one core each) that end by themselves after
+    ``seconds`` at the latest, and are killed when the block ends."""
+    procs = [subprocess.Popen([sys.executable, "-c", _HOG, str(seconds)],
+                              stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+             for _ in range(processes)]
+    try:
+        yield procs
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+            p.wait()
