@@ -340,7 +340,8 @@ class _Watcher:
             late = int(values.get("late_ticks", "0") or 0)
             if late:
                 parts.append(f"{name} {late} late tick(s), {values.get('caught_up_periods')} "
-                             f"period(s) caught up, max lag {values.get('max_lag_ms')} ms")
+                             f"period(s) caught up, max lag {values.get('max_lag_ms')} ms, "
+                             f"{values.get('slipped_periods', '0')} slipped")
             else:
                 parts.append(f"{name} 0")
         if not parts:

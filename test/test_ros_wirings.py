@@ -2,6 +2,7 @@
 and the bench on simulated time."""
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 import time
@@ -59,8 +60,13 @@ def test_launch_over_dds_gives_the_peak_and_lock_up_of_the_in_process_run(tmp_pa
     assert abs(lock_dds - lock_ref) <= 0.010, f"lock-up {lock_dds:.4f} s vs {lock_ref:.4f} s after the command"
     # the validation tools read the recorder's bag like any other
     assert main(["info", str(dds)]) == 0
-    assert main(["compare", str(ref), str(dds), "--align", "event", "--json", str(tmp_path / "m.json")]) in (0, 1)
-    assert (tmp_path / "m.json").is_file()
+    code = main(["compare", str(ref), str(dds), "--align", "event", "--json", str(tmp_path / "m.json")])
+    metrics = json.loads((tmp_path / "m.json").read_text())
+    # compare's exit code is its verdict, and its clutch metrics agree within the stated bounds
+    assert code == (0 if metrics["passed"] else 1)
+    k1 = {m["name"]: m for m in next(c for c in metrics["clutch"] if c["pack"] == "k1")["metrics"]}
+    assert abs(k1["slip_duration"]["difference"]) <= 0.010, k1["slip_duration"]
+    assert abs(k1["max_temperature"]["difference"]) <= 0.5, k1["max_temperature"]
     if composed:
         # ... and the replayer publishes it again (own process, this test's domain)
         done = subprocess.run([sys.executable, "-m", "clutch_twin.cli", "replay", str(dds), "--rate", "4",

@@ -299,10 +299,28 @@ class BenchNode(Node):
 
     # ---------------------------------------------------------------- estop
     def subscribe_estop(self) -> Any:
-        """The latched stop state (``internal/estop``): calls :meth:`on_estop` on every change."""
-        def on_msg(msg: Bool) -> None:
+        """The stop state: calls :meth:`on_estop` on every change.
+
+        From the latch (``internal/estop``, transient-local: a late joiner still
+        sees an active stop) and, for speed, from the public ``estop`` directly;
+        a stop received directly is published once more on ``estop`` (the
+        one-shot publisher may have matched this node before the latch), so the
+        latch relays it to every device.  A release is never republished.
+        """
+        def on_latched(msg: Bool) -> None:
             self._set_estop(bool(msg.data))
-        return self.subscribe(Bool, ESTOP_LATCHED, on_msg, ESTOP_LATCHED_QOS)
+
+        if self.estop_latch is None:
+            relay = self._estop_pub or self.create_publisher(Bool, ESTOP, COMMAND_QOS)
+
+            def on_public(msg: Bool) -> None:
+                active = bool(msg.data)
+                if active != self.estopped:
+                    self._set_estop(active)
+                    if active:
+                        relay.publish(msg)
+            self.subscribe(Bool, ESTOP, on_public, COMMAND_QOS)
+        return self.subscribe(Bool, ESTOP_LATCHED, on_latched, ESTOP_LATCHED_QOS)
 
     def host_estop_latch(self) -> None:
         """Be the one subscriber of the public ``estop`` and relay it, latched, on
@@ -399,10 +417,14 @@ class BenchNode(Node):
         if self.lockstep is not None:
             values["time"] = "lockstep"
         if over is not None:
-            values.update(periods=self.schedule.index, late_ticks=over.late_ticks,
+            sched = self.schedule
+            values.update(periods=sched.index, start_ns=sched.first_ns or 0,
+                          model_time_ns=sched.stamp_ns, slipped_periods=over.slipped,
+                          late_ticks=over.late_ticks,
                           caught_up_periods=over.caught_up,
                           max_lag_ms=f"{over.max_lag * 1e3:.3f}")
-            counters |= {"periods", "late_ticks", "caught_up_periods", "max_lag_ms"}
+            counters |= {"periods", "model_time_ns", "late_ticks", "caught_up_periods",
+                         "max_lag_ms", "slipped_periods"}
         rejected = self.rejector.rejected
         values["rejected"] = sum(rejected.values())
         for topic, n in sorted(rejected.items()):
@@ -432,7 +454,8 @@ class BenchNode(Node):
     def destroy_node(self) -> None:
         over = self.overruns()
         if over is not None and over.late_ticks:
-            log_late(self, f"overruns: {over.text()} (every period integrated)", "warning")
+            log_late(self, f"overruns: {over.text()} (every stamped period integrated)",
+                     "warning")
         try:
             self.diagnostics.publish()
         except Exception:  # noqa: BLE001 - the context may be going away

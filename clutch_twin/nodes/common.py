@@ -454,9 +454,8 @@ def run_nodes(nodes_factory: Callable[[Context], Sequence[Node]],
 
     ``nodes_factory(context)`` creates them (destroying what it made on an
     error); they are spun by :func:`spin_nodes` until a signal or until any
-    node's ``done()`` is True, then destroyed in reverse order (a recorder
-    created before the controller closes its bag after it) and the context
-    shut down.  The exit code is the highest ``exit_code`` of the nodes.
+    node's ``done()`` is True, then destroyed in reverse order, a node with
+    ``destroy_last`` (the recorder) after all others, and the context shut down.  The exit code is the highest ``exit_code`` of the nodes.
     """
     ensure_localhost_discovery()
     argv = list(sys.argv if args is None else args)
@@ -476,7 +475,10 @@ def run_nodes(nodes_factory: Callable[[Context], Sequence[Node]],
             sys.stderr.write(f"{name or _exe_name(argv)}: {exc}\n")
             code = 2
         finally:
-            for node in reversed(nodes):
+            # reverse order, nodes that record (``destroy_last``) after all others, so the
+            # bag gets everyone's closing messages (final /diagnostics)
+            for node in sorted(reversed(nodes), key=lambda n: bool(getattr(n, "destroy_last",
+                                                                           False))):
                 node.destroy_node()
             rclpy.try_shutdown()
     return code

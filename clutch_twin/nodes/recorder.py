@@ -117,6 +117,9 @@ class _Polled(CallbackGroup):
 class Recorder(Node):
     """Records serialized messages of the bench topics (see module doc)."""
 
+    #: composed: destroyed after every other node, so their closing messages are recorded
+    destroy_last = True
+
     def __init__(self, **node_kwargs: Any) -> None:
         super().__init__(NODE_NAME, **node_kwargs)
         self.params: RecorderParams = declare_dataclass_parameters(self, RecorderParams)

@@ -13,11 +13,18 @@ stall is counted (``starved``) and reported on ``/diagnostics``.  A node that
 was itself not running for more than half the timeout first takes what was
 queued meanwhile (the check is deferred once).
 
-E-stop latch (:class:`EstopLatch`, hosted by ``clutch_plant``): the only
-subscriber of the public ``estop`` (volatile, so ``ros2 topic pub --once``
-matches it and publishes once it matched), which republishes every change on
+E-stop latch (:class:`EstopLatch`, hosted by ``clutch_plant``, present in
+every bench): subscribes the public ``estop`` (reliable, volatile: what
+``ros2 topic pub --once`` offers) and republishes every change on
 ``internal/estop`` (reliable, transient-local, depth 1): every device, and a
-device that (re)joins late, gets the current stop state from there.
+device that (re)joins late, gets the current stop state from there.  The
+devices also take the public ``estop`` directly (no extra hop), and a device
+that received a stop directly publishes it once more on ``estop``: a one-shot
+publisher sends as soon as ONE subscription matched, which may have been a
+device and not the latch; the repeated stop reaches the latch, which relays
+it to every device.  A release is never repeated (a late repeat must not
+undo a new stop); a release the latch missed leaves the latched state at
+stop (the safe side) until the next release.
 """
 from __future__ import annotations
 

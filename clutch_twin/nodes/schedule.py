@@ -2,15 +2,23 @@
 
 No ROS import here.  A device node runs every whole device period that has
 become due on its clock since it started, as many in one timer tick as have
-elapsed: physics never freezes while the stamps run on (DESIGN §6).  Every
-tick that had to catch up is an *overrun*, counted in :class:`Overruns`.
+elapsed, up to :data:`MAX_CATCH_UP`: physics never freezes while the stamps
+run on (DESIGN §6).  A node further behind than that does not integrate the
+excess with the inputs it held (a drive torque held for a second would race
+the shafts): its clock *slips* -- the schedule's start moves on by the excess,
+so its model time (and its stamps) fall behind the node clock by that much,
+and every stamped period is still an integrated one.  Every tick that had to
+catch up, and every slip, is an *overrun*, counted in :class:`Overruns`.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Callable
 
-__all__ = ["Overruns", "PeriodSchedule", "StampClock"]
+__all__ = ["MAX_CATCH_UP", "Overruns", "PeriodSchedule", "StampClock"]
+
+#: Periods a late tick integrates at most; beyond, the node's clock slips (module doc).
+MAX_CATCH_UP = 20
 
 _NS = 1_000_000_000
 
@@ -22,12 +30,14 @@ class Overruns:
     ``late_ticks``: timer ticks that ran more than one period;
     ``caught_up``: periods run late (beyond the first of such a tick), each
     integrated with the inputs held at that tick; ``max_lag`` [s]: the worst
-    delay of a period behind its due time.
+    delay of a period behind its due time; ``slipped``: periods by which the
+    node's model time fell behind its clock (never integrated, never stamped).
     """
 
     late_ticks: int = 0
     caught_up: int = 0
     max_lag: float = 0.0
+    slipped: int = 0
 
     def add(self, periods: int, lag_ns: int) -> None:
         self.late_ticks += 1
@@ -38,7 +48,7 @@ class Overruns:
         if not self.late_ticks:
             return "no overrun"
         return (f"{self.late_ticks} late tick(s), {self.caught_up} period(s) caught up, "
-                f"max lag {self.max_lag * 1e3:.1f} ms")
+                f"max lag {self.max_lag * 1e3:.1f} ms, {self.slipped} period(s) slipped")
 
 
 class PeriodSchedule:
@@ -47,11 +57,15 @@ class PeriodSchedule:
     ``index`` counts the periods run; the model time of period ``index`` is
     ``start_ns + index * period_ns``.  A clock at 0 (sim time before the
     first ``/clock``) starts nothing.  Nothing is ever skipped: a late tick
-    returns every elapsed period and counts the overrun in ``overruns``.
+    returns every elapsed period up to ``max_catch_up``; beyond, the clock
+    slips (``start_ns`` moves on, ``first_ns`` keeps the first start).
     """
 
-    def __init__(self, period: float, gate: Callable[[int], bool] | None = None) -> None:
+    def __init__(self, period: float, gate: Callable[[int], bool] | None = None,
+                 max_catch_up: int = MAX_CATCH_UP) -> None:
         self.period_ns = int(round(period * _NS))
+        self.max_catch_up = max_catch_up
+        self.first_ns: int | None = None
         self.start_ns: int | None = None
         self.index = 0
         self.overruns = Overruns()
@@ -67,7 +81,7 @@ class PeriodSchedule:
         if self.start_ns is None:
             if now_ns <= 0:
                 return 0
-            self.start_ns = now_ns
+            self.start_ns = self.first_ns = now_ns
             return 0
         if self.gate is not None:
             nxt = self.start_ns + (self.index + 1) * self.period_ns
@@ -77,6 +91,11 @@ class PeriodSchedule:
             return 0
         if n > 1:
             first_due = self.start_ns + (self.index + 1) * self.period_ns
+            if n > self.max_catch_up:
+                slip = n - self.max_catch_up
+                self.start_ns += slip * self.period_ns
+                self.overruns.slipped += slip
+                n = self.max_catch_up
             self.overruns.add(n - 1, now_ns - first_due)
         return n
 

@@ -73,6 +73,10 @@ Internal topics besides the device wiring above:
 * ``internal/heartbeat`` (std_msgs/Header, frame_id = node name, stamp = its
   clock): published by the controller at ``command_rate`` from a timer of its
   own; feeds the watchdog.
+* ``internal/lockstep/<node>`` (diagnostic_msgs/DiagnosticStatus, reliable,
+  volatile, depth 1000), lockstep only: the handshake of participant
+  ``<node>`` and of ``bench_clock`` (``done <t ns>`` with its message counts
+  per topic, ``ready <round>``, ``join <round>``; :mod:`clutch_twin.nodes.lockstep`).
 * ``/diagnostics`` (diagnostic_msgs/DiagnosticArray): every node's health at
   1 Hz and on change (:mod:`clutch_twin.nodes.diagnostics`); device nodes
   report their overruns there, and the recorder records it.
@@ -88,14 +92,18 @@ long the bench waited for its controller.
 
 Timing: every node runs on its own ROS clock (``use_sim_time`` honoured).
 A device node keeps a :class:`~clutch_twin.nodes.schedule.PeriodSchedule`: on
-each timer tick it runs EVERY whole device period that has become due on its
-clock since it started (catch-up: as many periods in one tick as elapsed,
-never a skipped one), so model time never drifts from the clock and physics
-never freezes while the stamps run on.  A tick that had to catch up is an
-overrun: counted per node (late ticks, periods caught up, worst lag),
-reported on ``/diagnostics`` (hence in the bag) and summed up by the launcher
-at the end.  The periods caught up in one tick use the inputs held at that
-tick: a bag with overruns is less faithful, and says so.  Each period's truth
+each timer tick it runs every whole device period that has become due on its
+clock since it started (catch-up: as many periods in one tick as elapsed, up
+to ``MAX_CATCH_UP`` = 20), and never a stamp without its period integrated:
+physics never freezes while the stamps run on.  A node more than 20 periods
+behind lets its clock slip by the excess (its model time and stamps fall
+behind the node clock; integrating a second of held inputs at once would race
+the shafts).  Every late tick and every slip is an overrun: counted per node
+(late ticks, periods caught up, worst lag, periods slipped), reported on
+``/diagnostics`` (hence in the bag) and summed up by the launcher at the end.
+The periods caught up in one tick use the inputs held at that tick: a bag
+with overruns is less faithful, and says so.  Lockstep
+(:mod:`clutch_twin.nodes.lockstep`) has no overruns: the clock waits.  Each period's truth
 sample is stamped with the model time ``start + index * device_period``.  The
 plant steps with the latest value it holds of each internal input: one period
 of latency between device nodes, where the in-process bench has none.  The
