@@ -77,6 +77,7 @@ class BenchNode(Node):
         self._status_pub: Any = None
         self._latch_pub: Any = None
         self._watched_topics: list[str] = []
+        self._estop_listening = False
         self.lockstep: Handshake | None = None
         self._init_lockstep(node_name)
         self.diagnostics = Diagnostics(self, self.diagnostic_report)
@@ -310,6 +311,8 @@ class BenchNode(Node):
         def on_latched(msg: Bool) -> None:
             self._set_estop(bool(msg.data))
 
+        self._estop_listening = True
+
         if self.estop_latch is None:
             relay = self._estop_pub or self.create_publisher(Bool, ESTOP, COMMAND_QOS)
 
@@ -410,8 +413,9 @@ class BenchNode(Node):
         sim = bool(self.get_parameter("use_sim_time").value)
         values: dict[str, Any] = {"time": "sim time" if sim else "real time",
                                   "device_period": repr(self.period),
-                                  "bench_started": self.bench_started,
-                                  "estop": self.estopped}
+                                  "bench_started": self.bench_started}
+        if self._estop_listening:
+            values["estop"] = self.estopped
         counters = {"rejected", "cpu_seconds", "callbacks"}
         over = self.overruns()
         if self.lockstep is not None:
