@@ -50,7 +50,7 @@ from clutch_twin.nodes.table import (
     NAMESPACE, NodeSpec, TableError, by_name, device_specs, node_args)
 
 __all__ = ["LaunchError", "Child", "add_launch_parser", "launch", "launch_plan",
-           "composed_main"]
+           "composed_main", "lockstep_participants", "write_effective_config"]
 
 STATUS_TOPIC = "controller/status"
 FINAL_STATES = ("done", "aborted")
@@ -158,7 +158,7 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
             if exe != "bench_clock":
                 params[exe]["use_sim_time"] = True
     if lockstep:
-        participants = [s.executable for s in specs if s.role in ("device", "controller")]
+        participants = lockstep_participants(specs)
         for exe in params:
             if exe != "bench_clock":
                 params[exe]["use_sim_time"] = True
@@ -182,6 +182,11 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
     order = [("device", "clock"), ("recorder",), ("controller", "replayer")]
     stages = [[s for s in specs if s.role in roles] for roles in order]
     return Plan(config_path, packs, [st for st in stages if st], params, record_path)
+
+
+def lockstep_participants(specs: Sequence[NodeSpec]) -> list[str]:
+    """The nodes of ``specs`` that take part in the lockstep handshake: devices, controller."""
+    return [s.executable for s in specs if s.role in ("device", "controller")]
 
 
 # -------------------------------------------------------------------- children
@@ -601,12 +606,27 @@ def _check_bag(plan: Plan, code: int) -> int:
     if not (plan.record / "metadata.yaml").is_file():
         _say(f"{plan.record}: no complete bag was written (the recorder did not close it)")
         return code or 1
-    from clutch_twin.config import load_params_file
-
-    (plan.record / "clutch_twin_config.yaml").write_text(
-        load_params_file(plan.config).to_yaml(), encoding="utf-8")
+    write_effective_config(plan.config, plan.record)
     _say(f"bag: {plan.record}")
     return code
+
+
+#: The effective configuration written beside a recorded bag.
+CONFIG_NAME = "clutch_twin_config.yaml"
+
+
+def write_effective_config(config: str | os.PathLike[str], bag: str | os.PathLike[str]
+                           ) -> Path | None:
+    """Write the params file ``config`` as the nodes read it into ``bag/clutch_twin_config.yaml``
+    (also used by ``bench.launch.py``); None when ``bag`` is no complete bag."""
+    from clutch_twin.config import load_params_file
+
+    bag = Path(bag)
+    if not (bag / "metadata.yaml").is_file():
+        return None
+    path = bag / CONFIG_NAME
+    path.write_text(load_params_file(Path(config)).to_yaml(), encoding="utf-8")
+    return path
 
 
 # -------------------------------------------------------------------- composed

@@ -2,23 +2,32 @@
 
     ros2 launch clutch_twin bench.launch.py [config:=FILE] [program:=FILE] [record:=DIR]
         [storage:=mcap|sqlite3] [controller:=true|false] [controller_delay:=S]
+        [lockstep:=true|false]
 
 The nodes come from the one node table, ``clutch_twin.nodes.table`` (the
 same table ``clutch-twin launch`` uses): one ``launch_ros`` Node per device,
 in namespace ``bench``, each with the params file ``config``; the controller
 (with ``program``) starts ``controller_delay`` seconds after the others so
 that the recorder (started when ``record`` is not empty) holds the whole
-program.  Machines without ``ros2 launch``: ``clutch-twin launch --config ...``.
+program.  ``lockstep:=true`` adds ``bench_clock`` and runs every node on its
+lockstep ``/clock`` (``use_sim_time``, ``lockstep_nodes`` = the devices and the
+controller; see ``clutch_twin.nodes.lockstep``), as ``clutch-twin launch
+--lockstep`` does.  When the recorder has closed a bag, the effective
+configuration is written beside it (``clutch_twin_config.yaml``), as
+``clutch-twin launch`` does.  Machines without ``ros2 launch``:
+``clutch-twin launch --config ...``.
 """
 from __future__ import annotations
 
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, TimerAction
-from launch.conditions import IfCondition
-from launch.substitutions import LaunchConfiguration, PathJoinSubstitution, PythonExpression
+from launch.actions import (DeclareLaunchArgument, OpaqueFunction, RegisterEventHandler,
+                            TimerAction)
+from launch.event_handlers import OnProcessExit
+from launch.substitutions import LaunchConfiguration, PathJoinSubstitution
 from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
+from clutch_twin.launcher import lockstep_participants, write_effective_config
 from clutch_twin.nodes.table import NAMESPACE, by_name, device_specs
 
 PACKAGE = "clutch_twin"
@@ -30,11 +39,42 @@ def _node(executable: str, parameters: list, **kwargs) -> Node:
                 namespace=NAMESPACE, parameters=parameters, output="screen", **kwargs)
 
 
+def _true(text: str) -> bool:
+    return text.strip().lower() in ("1", "true", "yes", "on")
+
+
+def _bench(context, *args, **kwargs) -> list:
+    """The nodes, built once the launch arguments are known."""
+    config = LaunchConfiguration("config").perform(context)
+    program = LaunchConfiguration("program").perform(context)
+    record = LaunchConfiguration("record").perform(context)
+    storage = LaunchConfiguration("storage").perform(context)
+    with_controller = _true(LaunchConfiguration("controller").perform(context))
+    lockstep = _true(LaunchConfiguration("lockstep").perform(context))
+    delay = float(LaunchConfiguration("controller_delay").perform(context))
+    specs = [*device_specs(), *([by_name("controller")] if with_controller else [])]
+    extra: dict = {}
+    actions: list = []
+    if lockstep:
+        participants = lockstep_participants(specs)
+        extra = {"use_sim_time": True, "lockstep_nodes": participants}
+        actions.append(_node("bench_clock", [config, {"lockstep_nodes": participants}]))
+    actions += [_node(spec.executable, [config, extra]) for spec in device_specs()]
+    if record:
+        recorder = _node("recorder", [config, {"output": record, "storage": storage},
+                                      {"use_sim_time": True} if lockstep else {}])
+
+        def beside_bag(event, context) -> None:
+            write_effective_config(config, record)
+        actions += [recorder, RegisterEventHandler(OnProcessExit(
+            target_action=recorder, on_exit=[OpaqueFunction(function=beside_bag)]))]
+    if with_controller:
+        actions.append(TimerAction(period=delay, actions=[
+            _node("controller", [config, {"program": program}, extra])]))
+    return actions
+
+
 def generate_launch_description() -> LaunchDescription:
-    config = LaunchConfiguration("config")
-    program = LaunchConfiguration("program")
-    record = LaunchConfiguration("record")
-    storage = LaunchConfiguration("storage")
     arguments = [
         DeclareLaunchArgument(
             "config", default_value=PathJoinSubstitution(
@@ -50,12 +90,8 @@ def generate_launch_description() -> LaunchDescription:
                               description="start the controller"),
         DeclareLaunchArgument("controller_delay", default_value="3.0",
                               description="seconds between the devices and the controller"),
+        DeclareLaunchArgument("lockstep", default_value="false",
+                              description="lockstep time: bench_clock advances /clock one "
+                                          "device period after every node published it"),
     ]
-    devices = [_node(spec.executable, [config]) for spec in device_specs()]
-    recorder = _node("recorder", [config, {"output": record, "storage": storage}],
-                     condition=IfCondition(PythonExpression(["'", record, "' != ''"])))
-    controller = TimerAction(
-        period=LaunchConfiguration("controller_delay"),
-        actions=[_node("controller", [config, {"program": program}],
-                       condition=IfCondition(LaunchConfiguration("controller")))])
-    return LaunchDescription([*arguments, *devices, recorder, controller])
+    return LaunchDescription([*arguments, OpaqueFunction(function=_bench)])

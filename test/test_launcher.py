@@ -252,13 +252,20 @@ class _Stub:
         self.args, self.kwargs = args, kwargs
 
 
+class _Config(_Stub):
+    """LaunchConfiguration: ``perform(context)`` gives the argument's value from the context."""
+
+    def perform(self, context: dict[str, str]) -> str:
+        return context[self.args[0]]
+
+
 def _stub_modules() -> dict[str, types.ModuleType]:
     names = {
         "launch": ["LaunchDescription"],
-        "launch.actions": ["DeclareLaunchArgument", "TimerAction"],
-        "launch.conditions": ["IfCondition"],
-        "launch.substitutions": ["LaunchConfiguration", "PathJoinSubstitution",
-                                 "PythonExpression"],
+        "launch.actions": ["DeclareLaunchArgument", "OpaqueFunction", "RegisterEventHandler",
+                           "TimerAction"],
+        "launch.event_handlers": ["OnProcessExit"],
+        "launch.substitutions": ["PathJoinSubstitution"],
         "launch_ros": [], "launch_ros.actions": ["Node"],
         "launch_ros.substitutions": ["FindPackageShare"],
     }
@@ -268,33 +275,77 @@ def _stub_modules() -> dict[str, types.ModuleType]:
         for cls in classes:
             setattr(m, cls, type(cls, (_Stub,), {}))
         mods[mod] = m
+    mods["launch.substitutions"].LaunchConfiguration = _Config
     return mods
 
 
-def test_launch_file_starts_every_device_of_the_table_with_the_config(
-        monkeypatch: pytest.MonkeyPatch) -> None:
+def _launched(monkeypatch: pytest.MonkeyPatch, **arguments: str) -> dict[str, dict[str, Any]]:
+    """``{executable: Node kwargs}`` that bench.launch.py starts with ``arguments``."""
     for name, mod in _stub_modules().items():
         monkeypatch.setitem(sys.modules, name, mod)
     ns = runpy.run_path(str(REPO / "launch" / "bench.launch.py"))
     ld = ns["generate_launch_description"]()
     entities = ld.args[0]
     args = {e.args[0]: e.kwargs for e in entities if type(e).__name__ == "DeclareLaunchArgument"}
-    assert {"config", "program", "record"} <= set(args)
-    nodes = [e for e in entities if type(e).__name__ == "Node"]
-    nodes += [a for e in entities if type(e).__name__ == "TimerAction"
-              for a in e.kwargs["actions"]]
+    assert {"config", "program", "record", "lockstep"} <= set(args)
+    context = {name: kw["default_value"] for name, kw in args.items()}
+    context.update({"config": "/cfg/bench.yaml", **arguments})
+    opaque = [e for e in entities if type(e).__name__ == "OpaqueFunction"]
+    assert len(opaque) == 1
+    actions = opaque[0].kwargs["function"](context)
+    nodes = [a for a in actions if type(a).__name__ == "Node"]
+    nodes += [n for a in actions if type(a).__name__ == "TimerAction" for n in a.kwargs["actions"]]
+    handlers = [a for a in actions if type(a).__name__ == "RegisterEventHandler"]
     by_exe = {n.kwargs["executable"]: n.kwargs for n in nodes}
+    by_exe["_handlers"] = handlers  # type: ignore[assignment]
+    return by_exe
+
+
+def test_launch_file_starts_every_device_of_the_table_with_the_config(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path, config: Path) -> None:
+    by_exe = _launched(monkeypatch, program="/p.yaml", record=str(tmp_path / "bag"),
+                       config=str(config))
+    handlers = by_exe.pop("_handlers")
     expected = [s.executable for s in table.device_specs()] + ["recorder", "controller"]
     assert sorted(by_exe) == sorted(expected)
     for exe, kw in by_exe.items():
         assert kw["package"] == "clutch_twin" and kw["namespace"] == table.NAMESPACE
         assert kw["name"] == exe
-        config_arg = kw["parameters"][0]
-        assert type(config_arg).__name__ == "LaunchConfiguration"
-        assert config_arg.args == ("config",)
-    controller_params = by_exe["controller"]["parameters"][1]
-    assert controller_params["program"].args == ("program",)
-    assert by_exe["recorder"]["parameters"][1]["output"].args == ("record",)
+        assert kw["parameters"][0] == str(config)
+    assert by_exe["controller"]["parameters"][1]["program"] == "/p.yaml"
+    assert by_exe["recorder"]["parameters"][1]["output"] == str(tmp_path / "bag")
+    # when the recorder exits, the effective configuration goes beside its bag
+    (handler,) = handlers
+    on_exit = handler.args[0].kwargs["on_exit"][0].kwargs["function"]
+    assert handler.args[0].kwargs["target_action"].kwargs["executable"] == "recorder"
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    on_exit(None, {})
+    assert "packs" in (bag / "clutch_twin_config.yaml").read_text()
+
+
+def test_launch_file_lockstep_adds_the_clock_and_makes_devices_and_controller_participants(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    by_exe = _launched(monkeypatch, lockstep="true", program="/p.yaml")
+    by_exe.pop("_handlers")
+    participants = [s.executable for s in table.device_specs()] + ["controller"]
+    assert "bench_clock" in by_exe and "recorder" not in by_exe
+    assert by_exe["bench_clock"]["parameters"][1] == {"lockstep_nodes": participants}
+    for exe in participants:
+        assert {"use_sim_time": True, "lockstep_nodes": participants} in by_exe[exe]["parameters"]
+
+
+def test_effective_configuration_is_written_beside_a_complete_bag_only(config: Path,
+                                                                       tmp_path: Path) -> None:
+    from clutch_twin.launcher import write_effective_config
+
+    bag = tmp_path / "bag"
+    bag.mkdir()
+    assert write_effective_config(config, bag) is None
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {}\n")
+    written = write_effective_config(config, bag)
+    assert written == bag / "clutch_twin_config.yaml" and "packs" in written.read_text()
 
 
 # -------------------------------------------------------------- launch plan
