@@ -336,6 +336,30 @@ class _Watcher:
         self._diag_sub = self.node.create_subscription(DiagnosticArray, DIAGNOSTICS, on_diag,
                                                        qos("diagnostics"))
 
+    def node_died(self, name: str, code: int | None, children: Sequence[Child]) -> None:
+        """A device or the controller process died: stop the bench at once (``estop``, which
+        every device takes directly) and abort the program naming the node."""
+        from diagnostic_msgs.msg import DiagnosticStatus
+        from std_msgs.msg import Bool
+
+        from clutch_twin.bag.messages import encode_bool
+        from clutch_twin.nodes.common import COMMAND_QOS, STATUS_QOS
+        from clutch_twin.nodes.names import ESTOP
+        from clutch_twin.nodes.status import device_status
+
+        estop = self.node.create_publisher(Bool, ESTOP, COMMAND_QOS)
+        status = self.node.create_publisher(DiagnosticStatus, STATUS_TOPIC, STATUS_QOS)
+        live = [c for c in children if c.proc.poll() is None]
+        # the survivors are matched with the new publishers before the first message
+        deadline = time.monotonic() + 2.0
+        while (time.monotonic() < deadline and live
+               and estop.get_subscription_count() < 1):
+            self.spin(0.01)
+        reason = f"node {name} died (exit code {code})"
+        status.publish(device_status("launcher", reason))
+        estop.publish(encode_bool(True))
+        self._died = (estop, status)
+
     def overrun_summary(self) -> str:
         """One line: the overruns each device node reported last on ``/diagnostics``."""
         parts = []
@@ -565,12 +589,7 @@ def _run(watcher: _Watcher, children: Sequence[Child], duration: float | None,
         if watcher.state in FINAL_STATES:
             if watcher.state == "done":
                 return 0
-            if grace > 0:
-                _say(f"aborted: the bench keeps running {grace:g} s (grace period) so the bag "
-                     "shows its safe state")
-                until = time.monotonic() + grace
-                while time.monotonic() < until and signals.received is None:
-                    watcher.spin(0.05)
+            _grace(watcher, grace, signals, "aborted")
             return 1
         for c in children:
             rc = c.proc.poll()
@@ -581,10 +600,24 @@ def _run(watcher: _Watcher, children: Sequence[Child], duration: float | None,
                 _say(f"{c.name} finished")
                 return 0
             _say(f"{c.name} exited with code {rc}")
+            if roles & {"device", "controller"}:
+                watcher.node_died(c.name, rc, children)
+                _grace(watcher, grace, signals, f"{c.name} died")
             return 1
         if end is not None and time.monotonic() >= end:
             _say(f"duration of {duration:g} s reached")
             return 0
+        watcher.spin(0.05)
+
+
+def _grace(watcher: _Watcher, grace: float, signals: _Signals, why: str) -> None:
+    """Keep everything still running for ``grace`` [s] (the bag shows the safe state)."""
+    if grace <= 0:
+        return
+    _say(f"{why}: the bench keeps running {grace:g} s (grace period) so the bag shows its "
+         "safe state")
+    until = time.monotonic() + grace
+    while time.monotonic() < until and signals.received is None:
         watcher.spin(0.05)
 
 
