@@ -127,3 +127,19 @@ def test_qos_table_is_reliable_data_with_the_latched_topics_transient_local() ->
 def test_denormal_pressure_is_flushed_to_zero() -> None:
     _, p, _ = decode_fluid_pressure(encode_fluid_pressure(1, 1.687e-315))
     assert p == 0.0 and decode_fluid_pressure(encode_fluid_pressure(1, 2.5e-300))[1] == 2.5e-300
+
+
+def test_denormals_are_flushed_alike_by_the_scalar_and_the_block_encoders() -> None:
+    import numpy as np
+
+    from clutch_twin.bag.bulk import FixedLayout
+    from clutch_twin.bag.messages import JointStateEncoder, decode_joint_state
+
+    enc = JointStateEncoder(["a", "b"])
+    raw = enc.encode(5, [1e-320, -0.0], [], [2.0, -4e-310])
+    _, _, pos, _, eff = decode_joint_state(raw)
+    assert list(pos) == [0.0, 0.0] and str(pos[1]) == "-0.0" and list(eff) == [2.0, 0.0]
+    layout = FixedLayout(lambda t, v: encode_fluid_pressure(t, v[0], v[1]), 2)
+    rows = layout.encode_many(np.array([7]), np.array([[1.687e-315, -0.0]]))
+    assert rows[0].tobytes() == encode_fluid_pressure(7, 1.687e-315, -0.0)
+    assert decode_fluid_pressure(rows[0].tobytes())[1] == 0.0

@@ -14,6 +14,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 _NS = 1_000_000_000
+_TINY = 2.2250738585072014e-308  # smallest normal float64
 
 
 class FixedLayout:
@@ -56,7 +57,8 @@ class FixedLayout:
         so = self.stamp_offset
         out[:, so:so + 4] = sec.astype("<i4").view(np.uint8).reshape(n, 4)
         out[:, so + 4:so + 8] = nsec.astype("<u4").view(np.uint8).reshape(n, 4)
-        vals = np.ascontiguousarray(values, dtype="<f8").reshape(n, self.n_values)
+        vals = np.array(values, dtype="<f8").reshape(n, self.n_values)
+        vals[(vals != 0.0) & (np.abs(vals) < _TINY)] = 0.0   # denormals, as the scalar encoders
         raw = vals.view(np.uint8).reshape(n, self.n_values, 8)
         for i, off in enumerate(self.value_offsets):
             out[:, off:off + 8] = raw[:, i, :]

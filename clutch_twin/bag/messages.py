@@ -177,8 +177,10 @@ def _encode_hdr2d(msgtype: str, stamp_ns: int, a: float, b: float, frame_id: str
         pack, blob = _HDR2D[frame_id]
     except KeyError:
         pack, blob = _hdr2d(frame_id)
-    if -_TINY < a < _TINY:
+    if -_TINY < a < _TINY and a:
         a = 0.0                         # denormals flushed to zero (a drained line reads 0 Pa)
+    if -_TINY < b < _TINY and b:
+        b = 0.0
     sec, nsec = divmod(stamp_ns, _NS)
     try:
         return pack(ENCAPSULATION, sec, nsec, blob, a, b)
@@ -222,6 +224,19 @@ def decode_temperature(raw: bytes | memoryview) -> tuple[int, float, float]:
 
 
 # --------------------------------------------------------------------------- JointState
+
+
+def _has_denormal(values: Sequence[float]) -> bool:
+    for x in values:
+        if -_TINY < x < _TINY and x:
+            return True
+    return False
+
+
+def _flush(values: Sequence[float]) -> list[float]:
+    """``values`` with denormals as 0.0 (-0.0 and normal values unchanged)."""
+    return [0.0 if (-_TINY < x < _TINY and x) else x for x in values]
+
 
 _Layout = tuple[Callable[..., bytes], bytes, bytes, bytes]
 """Packer and the three constant blobs before position, velocity and effort."""
@@ -298,6 +313,8 @@ class JointStateEncoder:
                                    f"{n} (one per joint of {list(self.names)}) or 0")
             layout = self._layouts.get((lp, lv, le))
             pack, b0, b1, b2 = layout if layout is not None else self._layout(lp, lv, le)
+        if _has_denormal(position) or _has_denormal(velocity) or _has_denormal(effort):
+            position, velocity, effort = (_flush(position), _flush(velocity), _flush(effort))
         sec, nsec = divmod(stamp_ns, _NS)
         try:
             return pack(ENCAPSULATION, sec, nsec, b0, *position, b1, *velocity, b2, *effort)
