@@ -370,7 +370,7 @@ class _Watcher:
             if late:
                 parts.append(f"{name} {late} late tick(s), {values.get('caught_up_periods')} "
                              f"period(s) caught up, max lag {values.get('max_lag_ms')} ms, "
-                             f"{values.get('slipped_periods', '0')} slipped")
+                             f"{values.get('backlog_ticks', '0')} tick(s) with a backlog")
             else:
                 parts.append(f"{name} 0")
         if not parts:

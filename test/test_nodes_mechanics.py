@@ -22,20 +22,21 @@ def test_schedule_integrates_every_elapsed_period_of_a_late_tick_and_counts_the_
     assert n == 12
     stamps = [s.next_stamp() for _ in range(n)]
     assert stamps == [(1001 + i) * MS for i in range(1, 13)]
-    assert (s.overruns.late_ticks, s.overruns.caught_up, s.overruns.slipped) == (1, 11, 0)
+    assert (s.overruns.late_ticks, s.overruns.caught_up, s.overruns.backlog_ticks) == (1, 11, 0)
     assert s.overruns.max_lag == pytest.approx(0.011)
 
 
-def test_schedule_slips_its_clock_beyond_max_catch_up_and_never_stamps_an_unintegrated_period() -> None:
+def test_schedule_runs_a_long_backlog_over_several_ticks_and_never_skips_a_period() -> None:
     s = PeriodSchedule(1e-3)
     s.due(1000 * MS)
-    n = s.due((1000 + MAX_CATCH_UP + 30) * MS)
-    assert n == MAX_CATCH_UP and s.overruns.slipped == 30
-    stamps = [s.next_stamp() for _ in range(n)]
-    # contiguous stamps, ending at the node clock: the 30 periods slipped are nowhere
-    assert stamps[-1] == (1000 + MAX_CATCH_UP + 30) * MS
+    now = (1000 + MAX_CATCH_UP + 30) * MS
+    stamps = []
+    for _ in range(3):
+        stamps += [s.next_stamp() for _ in range(s.due(now))]
+    # 20, then the remaining 30 (at most 20 per tick), contiguous, ending at the node clock
+    assert len(stamps) == MAX_CATCH_UP + 30 and stamps[-1] == now
     assert all(b - a == MS for a, b in zip(stamps, stamps[1:]))
-    assert s.first_ns == 1000 * MS and s.stamp_ns - s.first_ns == (s.index + 30) * MS
+    assert s.overruns.backlog_ticks == 2 and s.stamp_ns - s.first_ns == s.index * MS
 
 
 def test_gated_schedule_runs_one_period_at_a_time_when_the_gate_opens() -> None:
@@ -50,7 +51,7 @@ def test_gated_schedule_runs_one_period_at_a_time_when_the_gate_opens() -> None:
 
 @pytest.mark.parametrize(("present", "silence_ms", "trip_after_ms"), [
     (True, 300, None),                       # starved: silent beyond the timeout, in the graph
-    (True, 1100, 200 * STARVED_FACTOR),      # silent too long: dead
+    (True, 200 * STARVED_FACTOR + 100, 200 * STARVED_FACTOR),   # silent too long: dead
     (False, 300, 200),                       # gone from the graph: dead after the timeout
     (False, 150, None),                      # within the timeout
 ])

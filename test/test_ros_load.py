@@ -72,12 +72,10 @@ def test_real_time_under_a_cpu_hog_integrates_every_period_and_reports_its_overr
     assert int(plant["late_ticks"]) > 0 and int(plant["caught_up_periods"]) > 0, plant
     summary = [line for line in err.splitlines() if "overruns: " in line]
     assert len(summary) == 1 and "clutch_plant " in summary[0] and "late tick" in summary[0]
-    # no period skipped: the plant's model time is its start + the periods integrated + the
-    # periods its clock slipped (beyond MAX_CATCH_UP), and every truth sample is stamped with
-    # one of the integrated periods, in order
-    start, end, periods, slipped = (int(plant[k]) for k in ("start_ns", "model_time_ns",
-                                                             "periods", "slipped_periods"))
-    assert end - start == (periods + slipped) * 1_000_000
+    # no period skipped: the plant's model time is its start + the periods integrated, and
+    # every truth sample is stamped with one of them, in order
+    start, end, periods = (int(plant[k]) for k in ("start_ns", "model_time_ns", "periods"))
+    assert end - start == periods * 1_000_000
     stamps = np.array(truth_stamps(bag), dtype=np.int64)
     assert len(stamps) > 100 and np.all(np.diff(stamps) > 0) and stamps[-1] <= end
     assert np.all((stamps - start) % 1_000_000 == 0)

@@ -423,12 +423,12 @@ class BenchNode(Node):
         if over is not None:
             sched = self.schedule
             values.update(periods=sched.index, start_ns=sched.first_ns or 0,
-                          model_time_ns=sched.stamp_ns, slipped_periods=over.slipped,
+                          model_time_ns=sched.stamp_ns, backlog_ticks=over.backlog_ticks,
                           late_ticks=over.late_ticks,
                           caught_up_periods=over.caught_up,
                           max_lag_ms=f"{over.max_lag * 1e3:.3f}")
             counters |= {"periods", "model_time_ns", "late_ticks", "caught_up_periods",
-                         "max_lag_ms", "slipped_periods"}
+                         "max_lag_ms", "backlog_ticks"}
         rejected = self.rejector.rejected
         values["rejected"] = sum(rejected.values())
         for topic, n in sorted(rejected.items()):
@@ -458,7 +458,7 @@ class BenchNode(Node):
     def destroy_node(self) -> None:
         over = self.overruns()
         if over is not None and over.late_ticks:
-            log_late(self, f"overruns: {over.text()} (every stamped period integrated)",
+            log_late(self, f"overruns: {over.text()} (every period integrated)",
                      "warning")
         try:
             self.diagnostics.publish()

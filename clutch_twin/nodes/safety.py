@@ -6,7 +6,7 @@ command and by the controller's ``internal/heartbeat`` (published at its own
 rate from a timer of its own, whatever the program does).  Once armed, a
 silence longer than ``watchdog_timeout`` trips it -- when the controller is
 *dead*: gone from the ROS graph (no publisher left on the heartbeat and
-command topics) or silent for more than :data:`STARVED_FACTOR` timeouts.  A
+command topics) or silent for more than :data:`STARVED_FACTOR` (10) timeouts.  A
 controller still in the graph that falls silent for less than that is taken
 as *starved* (a loaded machine, a ros2 CLI tool starting up): no trip, the
 stall is counted (``starved``) and reported on ``/diagnostics``.  A node that
@@ -33,7 +33,7 @@ from clutch_twin.programs.executor import ABORTED, DONE, RUNNING
 __all__ = ["EstopLatch", "STARVED_FACTOR", "Watchdog"]
 
 #: A controller in the graph but silent for less than this many watchdog timeouts is starved.
-STARVED_FACTOR = 5
+STARVED_FACTOR = 10
 
 _NS = 1_000_000_000
 

@@ -3,12 +3,12 @@
 No ROS import here.  A device node runs every whole device period that has
 become due on its clock since it started, as many in one timer tick as have
 elapsed, up to :data:`MAX_CATCH_UP`: physics never freezes while the stamps
-run on (DESIGN §6).  A node further behind than that does not integrate the
-excess with the inputs it held (a drive torque held for a second would race
-the shafts): its clock *slips* -- the schedule's start moves on by the excess,
-so its model time (and its stamps) fall behind the node clock by that much,
-and every stamped period is still an integrated one.  Every tick that had to
-catch up, and every slip, is an *overrun*, counted in :class:`Overruns`.
+run on (DESIGN §6), and no period is ever skipped.  A node further behind
+runs the rest of its backlog on the following ticks (at most MAX_CATCH_UP per
+tick, so one tick never integrates a second of held inputs at once, which
+raced the shafts): meanwhile its model time, and its stamps, lag its clock --
+the node's clock is slowed until it has caught up.  Every tick that had to
+catch up is an *overrun*, counted in :class:`Overruns` with the worst lag.
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ from typing import Callable
 
 __all__ = ["MAX_CATCH_UP", "Overruns", "PeriodSchedule", "StampClock"]
 
-#: Periods a late tick integrates at most; beyond, the node's clock slips (module doc).
+#: Periods a late tick integrates at most; the rest waits for the next ticks (module doc).
 MAX_CATCH_UP = 20
 
 _NS = 1_000_000_000
@@ -30,14 +30,14 @@ class Overruns:
     ``late_ticks``: timer ticks that ran more than one period;
     ``caught_up``: periods run late (beyond the first of such a tick), each
     integrated with the inputs held at that tick; ``max_lag`` [s]: the worst
-    delay of a period behind its due time; ``slipped``: periods by which the
-    node's model time fell behind its clock (never integrated, never stamped).
+    delay of a period behind its due time; ``backlog_ticks``: ticks that left a
+    backlog for the next ones (more than MAX_CATCH_UP periods due).
     """
 
     late_ticks: int = 0
     caught_up: int = 0
     max_lag: float = 0.0
-    slipped: int = 0
+    backlog_ticks: int = 0
 
     def add(self, periods: int, lag_ns: int) -> None:
         self.late_ticks += 1
@@ -48,7 +48,7 @@ class Overruns:
         if not self.late_ticks:
             return "no overrun"
         return (f"{self.late_ticks} late tick(s), {self.caught_up} period(s) caught up, "
-                f"max lag {self.max_lag * 1e3:.1f} ms, {self.slipped} period(s) slipped")
+                f"max lag {self.max_lag * 1e3:.1f} ms, {self.backlog_ticks} tick(s) left a backlog")
 
 
 class PeriodSchedule:
@@ -57,8 +57,8 @@ class PeriodSchedule:
     ``index`` counts the periods run; the model time of period ``index`` is
     ``start_ns + index * period_ns``.  A clock at 0 (sim time before the
     first ``/clock``) starts nothing.  Nothing is ever skipped: a late tick
-    returns every elapsed period up to ``max_catch_up``; beyond, the clock
-    slips (``start_ns`` moves on, ``first_ns`` keeps the first start).
+    returns every elapsed period up to ``max_catch_up``; the rest stays due
+    for the next ticks (``first_ns`` = ``start_ns``, kept for reports).
     """
 
     def __init__(self, period: float, gate: Callable[[int], bool] | None = None,
@@ -91,12 +91,10 @@ class PeriodSchedule:
             return 0
         if n > 1:
             first_due = self.start_ns + (self.index + 1) * self.period_ns
+            self.overruns.add(min(n, self.max_catch_up) - 1, now_ns - first_due)
             if n > self.max_catch_up:
-                slip = n - self.max_catch_up
-                self.start_ns += slip * self.period_ns
-                self.overruns.slipped += slip
+                self.overruns.backlog_ticks += 1
                 n = self.max_catch_up
-            self.overruns.add(n - 1, now_ns - first_due)
         return n
 
     def next_stamp(self) -> int:

@@ -95,11 +95,12 @@ A device node keeps a :class:`~clutch_twin.nodes.schedule.PeriodSchedule`: on
 each timer tick it runs every whole device period that has become due on its
 clock since it started (catch-up: as many periods in one tick as elapsed, up
 to ``MAX_CATCH_UP`` = 20), and never a stamp without its period integrated:
-physics never freezes while the stamps run on.  A node more than 20 periods
-behind lets its clock slip by the excess (its model time and stamps fall
-behind the node clock; integrating a second of held inputs at once would race
-the shafts).  Every late tick and every slip is an overrun: counted per node
-(late ticks, periods caught up, worst lag, periods slipped), reported on
+physics never freezes while the stamps run on, no period is skipped.  A node
+more than 20 periods behind runs the rest on the next ticks (its model time
+and stamps lag its clock meanwhile: its clock is slowed; integrating a second
+of held inputs at once would race the shafts).  Every late tick is an
+overrun: counted per node (late ticks, periods caught up, worst lag, ticks
+that left a backlog), reported on
 ``/diagnostics`` (hence in the bag) and summed up by the launcher at the end.
 The periods caught up in one tick use the inputs held at that tick: a bag
 with overruns is less faithful, and says so.  Lockstep
@@ -135,7 +136,7 @@ Safety:
   armed, a silence over ``watchdog_timeout`` trips it like an interlock,
   reason ``watchdog: no command for X s``, when the controller is dead (no
   heartbeat or command publisher left in the graph) or silent for more than
-  5 timeouts; a shorter silence of a controller still in the graph is a
+  10 timeouts; a shorter silence of a controller still in the graph is a
   starved controller: counted, reported, no trip.  A status done or aborted
   disarms it; it stays disarmed until a status running or an estop release.
 * Rejected messages -- non-finite values or values outside what a valid
