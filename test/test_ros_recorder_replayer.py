@@ -139,7 +139,10 @@ def test_recorder_closes_bag_on_sigint_while_messages_arrive(tmp_path: Path, pro
     recorder = processes.node("clutch_twin.nodes.recorder", *recorder_args(out))
     replay = processes.start(["python", "-m", "clutch_twin.cli", "replay", str(src), "--loop",
                               "--wait-for-subscribers", "20"], "replay")
-    # let it record while the replayer loops, then stop the recorder mid-stream
+    # let it record while the replayer loops, then stop the recorder mid-stream (a loaded
+    # machine takes seconds to start a process: wait until the recorder is up first)
+    assert wait_until(lambda: "recording " in processes.log(recorder), 60.0), \
+        processes.log(recorder)
     assert not wait_until(lambda: replay.poll() is not None, 4.0), processes.log(replay)
     assert processes.interrupt(recorder) == 0, processes.log(recorder)
     recorded = read_raw(out)
