@@ -94,6 +94,7 @@ _EXTERNAL = [
     ("clutch_twin.plot.cli", "add_plot_parser"),
     ("clutch_twin.bag.export", "add_import_mdf_parser"),
     ("clutch_twin.bag.export", "add_export_parser"),
+    ("clutch_twin.bag.repair", "add_repair_parser"),
 ]
 
 

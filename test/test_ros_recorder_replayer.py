@@ -97,6 +97,8 @@ def test_replayed_bag_is_recorded_with_same_payloads_and_timing(
     assert f"storage_identifier: {storage}" in (out / "metadata.yaml").read_text()
     assert not list(tmp_path.glob(".rec.partial-*"))
     source, recorded = read_raw(src), read_raw(out)
+    # besides the replayed topics, the recorder records /diagnostics (its own health here)
+    assert recorded.pop("/diagnostics")
     assert sorted(recorded) == sorted(source)
     for topic, msgs in source.items():
         assert [raw for _, raw in recorded[topic]] == [raw for _, raw in msgs], topic
@@ -123,7 +125,7 @@ def test_topics_and_remap_select_and_rename_replayed_topics(tmp_path: Path, proc
     assert processes.interrupt(recorder) == 0, processes.log(recorder)
 
     source, recorded = read_raw(src), read_raw(out)
-    assert sorted(recorded) == sorted(["/clock", PRESSURE, new_valve])
+    assert sorted(recorded) == sorted(["/clock", "/diagnostics", PRESSURE, new_valve])
     assert [r for _, r in recorded[new_valve]] == [r for _, r in source[VALVE]]
     assert [r for _, r in recorded[PRESSURE]] == [r for _, r in source[PRESSURE]]
     clock = [M.decode_clock(r) for _, r in recorded["/clock"]]
@@ -137,7 +139,10 @@ def test_recorder_closes_bag_on_sigint_while_messages_arrive(tmp_path: Path, pro
     recorder = processes.node("clutch_twin.nodes.recorder", *recorder_args(out))
     replay = processes.start(["python", "-m", "clutch_twin.cli", "replay", str(src), "--loop",
                               "--wait-for-subscribers", "20"], "replay")
-    # let it record while the replayer loops, then stop the recorder mid-stream
+    # let it record while the replayer loops, then stop the recorder mid-stream (a loaded
+    # machine takes seconds to start a process: wait until the recorder is up first)
+    assert wait_until(lambda: "recording " in processes.log(recorder), 60.0), \
+        processes.log(recorder)
     assert not wait_until(lambda: replay.poll() is not None, 4.0), processes.log(replay)
     assert processes.interrupt(recorder) == 0, processes.log(recorder)
     recorded = read_raw(out)
