@@ -1,0 +1,471 @@
+"""Axial dynamics of a wet plate stack: piston, plates, contacts, oil films (PHYSICS 2.2, 2.10, 3.2).
+
+Bodies, numbered along the stack toward the reaction plate: ``0`` the piston,
+``1..N`` the plates, steel and friction alternating and starting and ending
+with steel (``N = steel_plates + friction_plates``, ``steel_plates =
+friction_plates + 1``).  Every body's coordinate ``x_i`` [m] is its
+displacement from its rest position (positive toward the reaction plate).
+Interfaces ``k = 0..N+1`` sit between neighbours (two fixed walls added at the
+ends)::
+
+    k = 0        housing stop | piston            gap x_0                   contact only
+    k = 1        piston | steel plate 1           piston_clearance + x_1 - x_0
+    k = 2..N     plate k-1 | plate k              nominal_gap + x_k - x_(k-1)  contact + film + torque
+    k = N+1      last steel plate | reaction      end_clearance - x_N       contact only
+
+so the ``z = 2*friction_plates`` friction interfaces are ``k = 2..N`` (12 for
+the 7 + 6 pack) and the gap of friction interface ``k`` is the study's
+``delta_i = x_(i+1) - x_i - H`` with the plate thickness folded into the rest
+position (PHYSICS 2.10).  An interface force ``f_k > 0`` pushes its two bodies
+apart.
+
+Forces [N]:
+
+* piston: ``p*A - B*(y0 + x_0) - c_piston*v_0`` (pressure from the valve,
+  return spring with preload ``y0``, PHYSICS 2.2);
+* plate i: ``-k_plate*x_i - c_i*v_i - F_spline,i`` -- each plate sits on an
+  axial restoring stiffness ``k_plate`` (lining elasticity / separator springs
+  that return it to its initial position; ``[ASSUMED]``) with the damping of
+  the study's damping ratio ``c_i = 2*zeta*sqrt(k_plate*m_i)`` (PHYSICS 2.10);
+  spline friction ``F_spline = mu_spline*|T_i|/r_spline*tanh(v_i/v_spline)``
+  from the torque ``T_i`` the plate passes to its spline (taken from the
+  previous step);
+* contact, ADAMS IMPACT: penetration ``d = -g > 0``:
+  ``f_c = max(0, K*d**e + c_max*step(d; 0, d_max)*d')`` with ADAMS's cubic
+  ``step``.  The study's N-mm-s values convert to SI as ``K_SI = K_Nmm *
+  1000**e`` (1.0e5 N/mm^2.2 -> 1.0e5*1000**2.2 = 3.981e11 N/m^2.2), ``c_SI =
+  1000*c_Nmm`` (20 N*s/mm -> 2.0e4 N*s/m), ``d_max,SI = 1e-3*d_max,mm``
+  (0.1 mm -> 1.0e-4 m);
+* oil film on the friction interfaces, scaled by ``s(g)`` (0 in contact,
+  cubic ramp to 1 at ``g = min_film``, the film needs an open gap):
+  squeeze ``f_sq = -squeeze_factor*(3*pi*eta/(2*h**3))*G*g'`` with
+  ``G = ro**4 - ri**4 - (ro**2 - ri**2)**2/ln(ro/ri)`` and ``h = max(g,
+  min_film)`` [STD]; while the gap opens (``g' > 0``) the suction it can pull
+  is capped by cavitation at ``cavitation_pressure*A`` (smoothly, ``-F_cav*
+  tanh(K*g'/F_cav)``); hydrodynamic lift ``f_lift = C_L*eta*dV*A/h``
+  ``[ASSUMED form]`` with the sliding speed at the mean radius ``dV =
+  r_m*|dw|``.  ``C_L`` is calibrated only so that higher viscosity separates
+  faster (the study's finding): with the lift pushing, the squeeze film and
+  the viscosity-independent plate damping share the resistance, so more
+  viscosity gives more push per unit resistance.
+
+Torque of friction interface k (PHYSICS 2.3, 2.10): ``T_k = mu*f_c,k*r_m*sign(dw)``
+from its own contact force, plus the viscous drag of its film
+``T_drag,k = s(g)*pi*eta*dw*(ro**4 - ri**4)/(2*h)`` (one surface).  The
+stack accumulates ``contact_work`` and ``drag_work`` [J] so the drag heat enters
+the energy balance.
+
+Integration: BDF2 (backward Euler for the first step and after any step-size
+change) with a Newton solve on the tridiagonal Jacobian; ``substeps`` per call
+(default 2 per 1 ms device period).  A step whose Newton iteration does not
+converge is halved (up to 6 times).  BDF2 is A-stable and damps the
+sub-millisecond contact modes (k_lin ~ 4e7 N/m on 0.3 kg, with c_max = 2e4 N*s/m)
+instead of ringing with them; ``test_plate_stack`` shows the step-size
+convergence of separation time and peak speed.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solve_banded
+
+from clutch_twin.physics.params import ParamError, check_bounds, param
+
+__all__ = ["StackParams", "PlateStack", "ADAMS_STIFFNESS_SI", "adams_to_si"]
+
+
+def adams_to_si(stiffness_nmm: float, exponent: float, damping_nmm: float,
+                penetration_mm: float) -> tuple[float, float, float]:
+    """ADAMS IMPACT parameters in N-mm-s to SI: ``(K [N/m^e], c [N*s/m], d_max [m])``."""
+    return stiffness_nmm * 1000.0 ** exponent, damping_nmm * 1000.0, penetration_mm * 1e-3
+
+
+ADAMS_STIFFNESS_SI, ADAMS_DAMPING_SI, ADAMS_PENETRATION_SI = adams_to_si(1.0e5, 2.2, 20.0, 0.1)
+
+
+@dataclass
+class StackParams:
+    """Plate-stack parameters of one pack (config section ``clutch_plant.<k>.stack``)."""
+
+    steel_plates: int = param(7, "-", "number of steel plates (stack starts and ends with steel)", min=1)
+    friction_plates: int = param(6, "-", "number of friction plates", min=1)
+    steel_plate_mass: float = param(0.680, "kg", "mass of one steel plate (PHYSICS 3.2)",
+                                    min=0.0, min_exclusive=True)
+    friction_plate_mass: float = param(0.292, "kg", "mass of one friction plate (PHYSICS 3.2)",
+                                       min=0.0, min_exclusive=True)
+    piston_mass: float = param(0.5, "kg", "piston mass [ASSUMED]", min=0.0, min_exclusive=True)
+    piston_damping: float = param(200.0, "N*s/m", "piston seal damping [ASSUMED]", min=0.0)
+    piston_area: float = param(4.0e-3, "m^2", "equivalent piston area A", min=0.0,
+                               min_exclusive=True)
+    spring_stiffness: float = param(1.25e5, "N/m", "return-spring stiffness B", min=0.0,
+                                    min_exclusive=True)
+    spring_preload: float = param(0.012, "m", "return-spring preload displacement y0", min=0.0)
+    r_outer: float = param(0.06545, "m", "outer radius of the friction annulus", min=0.0,
+                           min_exclusive=True)
+    r_inner: float = param(0.0505, "m", "inner radius of the friction annulus", min=0.0,
+                           min_exclusive=True)
+    nominal_gap: float = param(0.5e-3, "m", "rest gap delta_0 of every friction interface "
+                               "(ADAMS runs: 0.50 mm)", min=0.0, min_exclusive=True)
+    piston_clearance: float = param(0.0, "m", "rest gap piston | first steel plate", min=0.0)
+    end_clearance: float = param(0.0, "m", "rest gap last steel plate | reaction plate", min=0.0)
+    contact_stiffness: float = param(ADAMS_STIFFNESS_SI, "N/m^e", "ADAMS IMPACT stiffness "
+                                     "(1.0e5 N/mm^2.2 = 3.981e11 N/m^2.2)", min=0.0,
+                                     min_exclusive=True)
+    contact_exponent: float = param(2.2, "-", "ADAMS IMPACT force exponent", min=1.0)
+    contact_damping: float = param(ADAMS_DAMPING_SI, "N*s/m", "ADAMS IMPACT maximum damping "
+                                   "(20 N*s/mm)", min=0.0)
+    contact_penetration: float = param(ADAMS_PENETRATION_SI, "m", "penetration at which the "
+                                       "damping reaches its maximum (0.1 mm)", min=0.0,
+                                       min_exclusive=True)
+    plate_stiffness: float = param(5.0e3, "N/m", "axial restoring stiffness of each plate to "
+                                   "its initial position [ASSUMED]", min=0.0, min_exclusive=True)
+    damping_ratio: float = param(1.0, "-", "damping ratio zeta of each plate on its restoring "
+                                 "stiffness, c = 2*zeta*sqrt(k*m) (study: 0.729-2.297)", min=0.0)
+    viscosity: float = param(0.07, "Pa*s", "dynamic viscosity of the oil (study: 0.05-0.09)",
+                             min=0.0)
+    lift_coefficient: float = param(10.0, "-", "C_L of the hydrodynamic lift C_L*eta*dV*A/h "
+                                    "[ASSUMED; calibrated to the viscosity trend]", min=0.0)
+    squeeze_factor: float = param(0.05, "-", "fraction of the flat-annulus squeeze film that "
+                                  "acts (groove relief) [ASSUMED]", min=0.0)
+    min_film: float = param(5.0e-5, "m", "film thickness floor (composite roughness); the "
+                            "film ramps in over 0..min_film [ASSUMED]", min=0.0, min_exclusive=True)
+    cavitation_pressure: float = param(1.0e5, "Pa", "largest suction of an opening film "
+                                       "(cavitation) [ASSUMED]", min=0.0, min_exclusive=True)
+    spline_friction: float = param(0.1, "-", "friction coefficient of the plate splines "
+                                   "[ASSUMED]", min=0.0)
+    steel_spline_radius: float = param(0.0664, "m", "spline radius of the steel plates (OD)",
+                                       min=0.0, min_exclusive=True)
+    friction_spline_radius: float = param(0.0505, "m", "spline radius of the friction plates "
+                                          "(ID)", min=0.0, min_exclusive=True)
+    spline_velocity: float = param(1.0e-3, "m/s", "velocity scale of the smoothed spline "
+                                   "friction", min=0.0, min_exclusive=True)
+    substeps: int = param(2, "-", "integration steps per call (per 1 ms device period)", min=1)
+
+    def check(self) -> None:
+        """Cross-field rules: geometry and a stack that starts and ends with steel."""
+        if not self.r_outer > self.r_inner:
+            raise ParamError("r_inner", f"must be smaller than r_outer ({self.r_outer:g} m), "
+                                        f"got {self.r_inner:g} m")
+        for key in ("steel_plates", "friction_plates", "substeps"):
+            value = getattr(self, key)
+            if isinstance(value, bool) or value != int(value):
+                raise ParamError(key, f"must be a whole number, got {value!r}")
+        if self.steel_plates != self.friction_plates + 1:
+            raise ParamError("steel_plates", f"a stack of {self.friction_plates} friction plates "
+                             f"needs {self.friction_plates + 1} steel plates (steel at both "
+                             f"ends), got {self.steel_plates}")
+
+    # geometry ---------------------------------------------------------------------------
+    @property
+    def face_area(self) -> float:
+        """Area of one friction face [m²]."""
+        return math.pi * (self.r_outer ** 2 - self.r_inner ** 2)
+
+    @property
+    def mean_radius(self) -> float:
+        """Uniform-pressure mean friction radius r_m [m] (PHYSICS 2.3)."""
+        ro, ri = self.r_outer, self.r_inner
+        return (2.0 / 3.0) * (ro ** 3 - ri ** 3) / (ro ** 2 - ri ** 2)
+
+    @property
+    def squeeze_geometry(self) -> float:
+        """``G = ro^4 - ri^4 - (ro^2 - ri^2)^2/ln(ro/ri)`` [m^4] of the squeeze film."""
+        ro, ri = self.r_outer, self.r_inner
+        return ro ** 4 - ri ** 4 - (ro ** 2 - ri ** 2) ** 2 / math.log(ro / ri)
+
+    @property
+    def drag_geometry(self) -> float:
+        """``pi*(ro^4 - ri^4)/2`` [m^4]: drag torque per surface = this*eta*dw/h."""
+        return math.pi * (self.r_outer ** 4 - self.r_inner ** 4) / 2.0
+
+
+def _step3(x: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
+    """ADAMS cubic ``step(x; 0, 0, h, 1)`` and its derivative, elementwise."""
+    u = np.clip(x / h, 0.0, 1.0)
+    s = u * u * (3.0 - 2.0 * u)
+    ds = np.where((x > 0.0) & (x < h), 6.0 * u * (1.0 - u) / h, 0.0)
+    return s, ds
+
+
+class StackConvergenceError(RuntimeError):
+    """The implicit solve of the stack did not converge even with the smallest step."""
+
+
+class PlateStack:
+    """Piston and plates of one wet pack; ``step(dt, pressure, dw, mu)`` advances ``dt``.
+
+    State: ``x``, ``v`` [m, m/s] of bodies 0..N (see the module docstring).
+    After each step: ``gap`` [m] and ``gap_rate`` [m/s] of the friction
+    interfaces (``z`` values), ``contact_force`` and ``film_force`` [N] of
+    them, ``interface_torque`` [N*m] (contact part, sign of dw),
+    ``drag_torque_k`` [N*m] (drag per surface), ``torque`` [N*m] (pack total),
+    ``net_force`` [N] per body, ``clamp_force`` [N] (mean friction-interface
+    contact force), ``contact_work``, ``drag_work`` [J] (cumulative),
+    ``time`` [s].
+    """
+
+    def __init__(self, params: StackParams) -> None:
+        check_bounds(params)
+        p = self.params = params
+        nf = int(p.friction_plates)
+        self.n_plates = 2 * nf + 1
+        n = self.n_bodies = self.n_plates + 1
+        self.z = 2 * nf
+        steel = np.array([i % 2 == 0 for i in range(self.n_plates)])
+        self.is_steel = steel
+        m = np.empty(n)
+        m[0] = p.piston_mass
+        m[1:] = np.where(steel, p.steel_plate_mass, p.friction_plate_mass)
+        self.mass = m
+        self._c_body = np.empty(n)
+        self._c_body[0] = p.piston_damping
+        self._c_body[1:] = 2.0 * p.damping_ratio * np.sqrt(p.plate_stiffness * m[1:])
+        self._k_body = np.zeros(n)
+        self._k_body[1:] = p.plate_stiffness
+        self._r_spline = np.where(steel, p.steel_spline_radius, p.friction_spline_radius)
+        # rest gaps of the N+2 interfaces
+        g0 = np.full(n + 1, p.nominal_gap)
+        g0[0] = 0.0
+        g0[1] = p.piston_clearance
+        g0[-1] = p.end_clearance
+        self._g0 = g0
+        self._film = np.zeros(n + 1, dtype=bool)
+        self._film[2:n] = True
+        self._area = p.face_area
+        self._r_m = p.mean_radius
+        self._sq = 1.5 * math.pi * p.squeeze_factor * p.squeeze_geometry
+        self._f_cav = p.cavitation_pressure * self._area
+        self._drag_geo = p.drag_geometry
+        self.x = np.zeros(n)
+        self.v = np.zeros(n)
+        self._hist: tuple[np.ndarray, np.ndarray, float] | None = None
+        self._spline_cap = np.zeros(n)
+        self.time = 0.0
+        self.contact_work = 0.0
+        self.drag_work = 0.0
+        self.pressure = 0.0
+        self._eta = float(p.viscosity)
+        self._dv = 0.0
+        self.newton_failures = 0
+        self._update_outputs(0.0, 0.0)
+
+    # ------------------------------------------------------------------ forces
+    @property
+    def viscosity(self) -> float:
+        """Oil viscosity [Pa*s] (may be changed between steps, e.g. with temperature)."""
+        return self._eta
+
+    @viscosity.setter
+    def viscosity(self, value: float) -> None:
+        if not value >= 0.0:
+            raise ParamError("viscosity", f"must be >= 0 Pa*s, got {value!r}")
+        self._eta = float(value)
+
+    def _gaps(self, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        xe = np.concatenate(([0.0], x, [0.0]))
+        ve = np.concatenate(([0.0], v, [0.0]))
+        return self._g0 + xe[1:] - xe[:-1], ve[1:] - ve[:-1]
+
+    def _interface(self, g: np.ndarray, gd: np.ndarray, parts: bool = False):
+        """Interface forces ``f`` and ``df/dg``, ``df/dg'`` (all N+2)."""
+        p = self.params
+        d = -g
+        pen = d > 0.0
+        dpos = np.where(pen, d, 0.0)
+        kd = p.contact_stiffness * dpos ** p.contact_exponent
+        dkd = np.where(pen, p.contact_stiffness * p.contact_exponent
+                       * dpos ** (p.contact_exponent - 1.0), 0.0)
+        s_c, ds_c = _step3(dpos, p.contact_penetration)
+        cd = p.contact_damping * s_c
+        fc = kd - cd * gd                       # d' = -g'
+        on = pen & (fc > 0.0)
+        f_contact = np.where(on, fc, 0.0)
+        a = np.where(on, -dkd + p.contact_damping * ds_c * gd, 0.0)     # d/dg
+        b = np.where(on, -cd, 0.0)                                       # d/dg'
+        # film
+        fm = self._film
+        s, ds = _step3(np.where(fm, g, 0.0), p.min_film)
+        s = np.where(fm, s, 0.0)
+        ds = np.where(fm, ds, 0.0)
+        h = np.maximum(g, p.min_film)
+        dh = (g > p.min_film).astype(float)
+        eta = self._eta
+        kq = self._sq * eta / h ** 3
+        dkq = -3.0 * kq / h * dh
+        opening = gd > 0.0
+        if self._f_cav > 0.0:
+            arg = np.where(opening, kq * gd / self._f_cav, 0.0)
+            th = np.tanh(arg)
+            sech2 = 1.0 - th * th
+            fsq = np.where(opening, -self._f_cav * th, -kq * gd)
+            dfsq_dgd = np.where(opening, -kq * sech2, -kq)
+            dfsq_dg = np.where(opening, -sech2 * dkq * gd, -dkq * gd)
+        lift0 = p.lift_coefficient * eta * self._dv * self._area
+        fl = lift0 / h
+        dfl = -fl / h * dh
+        f_film = s * (fsq + fl)
+        f = f_contact + f_film
+        a = a + ds * (fsq + fl) + s * (dfsq_dg + dfl)
+        b = b + s * dfsq_dgd
+        if parts:
+            return f_contact, f_film, s, h
+        return f, a, b
+
+    def _body_forces(self, x: np.ndarray, v: np.ndarray):
+        """Net force on each body and the diagonal/off-diagonal Jacobian terms."""
+        g, gd = self._gaps(x, v)
+        f, a, b = self._interface(g, gd)
+        force = f[:-1] - f[1:]
+        force -= self._k_body * x + self._c_body * v
+        force[0] += self.pressure * self.params.piston_area \
+            - self.params.spring_stiffness * (self.params.spring_preload + x[0])
+        vs = self.params.spline_velocity
+        th = np.tanh(v / vs)
+        force -= self._spline_cap * th
+        # Jacobian of force wrt x (kx) and v (kv): tridiagonal, symmetric off-diagonals
+        kx_d = a[:-1] + a[1:] - self._k_body
+        kx_d[0] -= self.params.spring_stiffness
+        kx_o = -a[1:-1]
+        kv_d = b[:-1] + b[1:] - self._c_body - self._spline_cap * (1.0 - th * th) / vs
+        kv_o = -b[1:-1]
+        return force, kx_d, kx_o, kv_d, kv_o
+
+    # ------------------------------------------------------------------ integration
+    def _solve(self, h: float, ax: np.ndarray, av: np.ndarray, beta: float,
+               v_guess: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """Solve ``x = ax + beta*h*v``, ``M*(v - av) = beta*h*F(x, v)`` by Newton."""
+        m = self.mass
+        bh = beta * h
+        v = v_guess.copy()
+        n = self.n_bodies
+        ab = np.zeros((3, n))
+        for _ in range(12):
+            x = ax + bh * v
+            force, kx_d, kx_o, kv_d, kv_o = self._body_forces(x, v)
+            r = m * (v - av) / bh - force
+            ab[1] = m / bh - bh * kx_d - kv_d
+            off = -bh * kx_o - kv_o
+            ab[0, 1:] = off
+            ab[2, :-1] = off
+            dv = solve_banded((1, 1), ab, -r, overwrite_ab=False, check_finite=False)
+            v = v + dv
+            if np.max(np.abs(dv)) <= 1e-9 + 1e-7 * np.max(np.abs(v)):
+                return ax + bh * v, v
+        return None
+
+    def _advance(self, h: float, depth: int = 0) -> None:
+        x0, v0 = self.x, self.v
+        hist = self._hist
+        if hist is not None and abs(hist[2] - h) <= 1e-12 * h:
+            xm, vm, _ = hist
+            ax = (4.0 * x0 - xm) / 3.0
+            av = (4.0 * v0 - vm) / 3.0
+            beta = 2.0 / 3.0
+        else:
+            ax, av, beta = x0, v0, 1.0
+        out = self._solve(h, ax, av, beta, v0)
+        if out is None:
+            if depth >= 6:
+                raise StackConvergenceError(f"plate stack: Newton did not converge at t = "
+                                            f"{self.time:.6f} s with step {h:g} s")
+            self.newton_failures += 1
+            self._hist = None
+            self._advance(h / 2.0, depth + 1)
+            self._hist = None
+            self._advance(h / 2.0, depth + 1)
+            self._hist = None
+            return
+        self._hist = (x0, v0, h)
+        self.x, self.v = out
+        self.time += h
+
+    def step(self, dt: float, pressure: float, dw: float, mu: float) -> float:
+        """Advance ``dt`` [s] with piston ``pressure`` [Pa], slip ``dw`` [rad/s] and ``mu`` [-].
+
+        ``dw`` and ``mu`` are held over the step.  Returns the pack torque [N*m]
+        (contact friction of every interface plus drag, sign of ``dw``).
+        """
+        if not dt > 0.0:
+            raise ValueError(f"dt must be > 0 s, got {dt!r}")
+        if not math.isfinite(pressure) or not math.isfinite(dw) or not mu >= 0.0:
+            raise ValueError(f"pressure, dw must be finite and mu >= 0, got "
+                             f"{pressure!r}, {dw!r}, {mu!r}")
+        self.pressure = max(0.0, float(pressure))
+        self._dv = self._r_m * abs(dw)
+        n_sub = int(self.params.substeps)
+        h = dt / n_sub
+        t_start = self.time
+        for _ in range(n_sub):
+            self._advance(h)
+            self._update_outputs(dw, mu)
+            self.contact_work += abs(self.contact_torque * dw) * h
+            self.drag_work += abs(self.drag_torque * dw) * h
+            cap = self.params.spline_friction * np.abs(self._plate_torque) / self._r_spline
+            self._spline_cap = np.concatenate(([0.0], cap))
+        self.time = t_start + dt
+        return self.torque
+
+    def _update_outputs(self, dw: float, mu: float) -> None:
+        g, gd = self._gaps(self.x, self.v)
+        fc, ff, s, h = self._interface(g, gd, parts=True)
+        f_all = fc + ff
+        self.net_force = f_all[:-1] - f_all[1:] - self._k_body * self.x - self._c_body * self.v
+        self.net_force[0] += self.pressure * self.params.piston_area \
+            - self.params.spring_stiffness * (self.params.spring_preload + self.x[0])
+        self.net_force -= self._spline_cap * np.tanh(self.v / self.params.spline_velocity)
+        sl = slice(2, self.n_bodies)
+        self.gap = g[sl].copy()
+        self.gap_rate = gd[sl].copy()
+        self.contact_force = fc[sl].copy()
+        self.film_force = ff[sl].copy()
+        sign = 1.0 if dw > 0.0 else (-1.0 if dw < 0.0 else 0.0)
+        self.interface_torque = mu * self.contact_force * self._r_m * sign
+        self.drag_torque_k = s[sl] * self._drag_geo * self._eta * dw / h[sl]
+        self.contact_torque = float(self.interface_torque.sum())
+        self.drag_torque = float(self.drag_torque_k.sum())
+        self.torque = self.contact_torque + self.drag_torque
+        self.clamp_force = float(self.contact_force.mean())
+        # torque through each plate's spline: both neighbouring interfaces
+        t_if = self.interface_torque + self.drag_torque_k
+        tp = np.zeros(self.n_plates)
+        tp[:-1] += t_if
+        tp[1:] += t_if
+        self._plate_torque = tp
+
+    # ------------------------------------------------------------------ helpers
+    @property
+    def drag_coefficient(self) -> float:
+        """Drag torque per rad/s of slip of the whole pack now, ``sum s*G_d*eta/h`` [N*m*s/rad]."""
+        g, gd = self._gaps(self.x, self.v)
+        _, _, s, h = self._interface(g, gd, parts=True)
+        sl = slice(2, self.n_bodies)
+        return float(np.sum(s[sl] * self._drag_geo * self._eta / h[sl]))
+
+    def joint_names(self) -> list[str]:
+        """Names of the ``truth/plates/<k>`` joints: bodies, gaps, contacts."""
+        names = ["piston"]
+        si = fi = 0
+        for steel in self.is_steel:
+            if steel:
+                si += 1
+                names.append(f"steel_{si}")
+            else:
+                fi += 1
+                names.append(f"friction_{fi}")
+        names += [f"gap_{k + 1}" for k in range(self.z)]
+        names += [f"contact_{k + 1}" for k in range(self.z)]
+        return names
+
+    def joint_values(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(position, velocity, effort)`` of :meth:`joint_names` for ``truth/plates/<k>``.
+
+        Bodies: displacement from rest [m], velocity [m/s], net axial force [N];
+        gaps: gap [m], gap rate [m/s], film force [N]; contacts: penetration
+        [m], penetration rate [m/s], contact force [N].
+        """
+        pos = np.concatenate((self.x, self.gap, np.maximum(-self.gap, 0.0)))
+        vel = np.concatenate((self.v, self.gap_rate, -self.gap_rate))
+        eff = np.concatenate((self.net_force, self.film_force, self.contact_force))
+        return pos, vel, eff
