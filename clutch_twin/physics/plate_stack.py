@@ -240,6 +240,10 @@ class PlateStack:
         self._drag_geo = p.drag_geometry
         self.x = np.zeros(n)
         self.v = np.zeros(n)
+        # start at rest: the piston pressed onto its stop by the spring preload
+        preload = p.spring_stiffness * p.spring_preload
+        if preload > 0.0:
+            self.x[0] = -(preload / p.contact_stiffness) ** (1.0 / p.contact_exponent)
         self._hist: tuple[np.ndarray, np.ndarray, float] | None = None
         self._spline_cap = np.zeros(n)
         self.time = 0.0
