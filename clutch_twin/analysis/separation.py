@@ -21,9 +21,10 @@ Definitions (PHYSICS 2.10; every function works on arrays, times in s):
   excluded) in B0 [reported in mm/s];
 * **separation torque**: the pack torque; its peak ``max |T|``; its
   oscillation in the 0.2 s window that starts at the first local minimum of
-  ``|T|`` after its first fall below 10 % of the peak: the residual of a straight-line fit, amplitude =
-  half its peak-to-peak, frequency = the largest peak of its Hann-windowed,
-  zero-padded spectrum;
+  ``|T|`` after its first fall below 10 % of the peak: amplitude = half the
+  peak-to-peak of the residual of a straight-line fit, frequency = (number of
+  torque maxima - 1) / time from the first to the last (maxima with a
+  prominence of at least 2 % of the window's range; NaN with fewer than two);
 * **mean contact stress before release**: the mean over friction interfaces
   and over the ``window`` (default 0.1 s) before the last full-contact sample,
   of contact force / face area [Pa];
@@ -157,12 +158,12 @@ def torque_metrics(t: np.ndarray, torque: np.ndarray, window: float = 0.2) -> To
     tw, yw = t[sel], y[sel]
     resid = yw - np.polyval(np.polyfit(tw - tw[0], yw, 1), tw - tw[0])
     amp = 0.5 * float(np.ptp(resid))
-    dt = float(np.median(np.diff(tw)))
-    nfft = max(4096, 1 << int(math.ceil(math.log2(len(resid)))))
-    spec = np.abs(np.fft.rfft(resid * np.hanning(len(resid)), nfft))
-    freqs = np.fft.rfftfreq(nfft, dt)
-    k = int(np.argmax(spec[1:])) + 1
-    return TorqueMetrics(peak, float(t[ip]), amp, float(freqs[k]), float(t[i0]))
+    from scipy.signal import find_peaks
+    peaks, _ = find_peaks(yw, prominence=max(0.02 * float(np.ptp(yw)), 1e-9))
+    freq = math.nan
+    if len(peaks) >= 2:
+        freq = (len(peaks) - 1) / float(tw[peaks[-1]] - tw[peaks[0]])
+    return TorqueMetrics(peak, float(t[ip]), amp, freq, float(t[i0]))
 
 
 def mean_contact_stress(t: np.ndarray, contact_force: np.ndarray, face_area: float,

@@ -36,8 +36,11 @@ Forces [N]:
   1000**e`` (1.0e5 N/mm^2.2 -> 1.0e5*1000**2.2 = 3.981e11 N/m^2.2), ``c_SI =
   1000*c_Nmm`` (20 N*s/mm -> 2.0e4 N*s/m), ``d_max,SI = 1e-3*d_max,mm``
   (0.1 mm -> 1.0e-4 m);
-* oil film on the friction interfaces, scaled by ``s(g)`` (0 in contact,
-  cubic ramp to 1 at ``g = min_film``, the film needs an open gap):
+* oil film on the friction interfaces: squeeze scaled by ``s(g)`` (0 in
+  contact, cubic ramp to 1 at ``g = min_film``, the film needs an open gap),
+  lift scaled by ``1 - step(-g; 0, d_max)`` (full while the gap is open,
+  fading out over the first ``d_max`` of penetration as the asperities take
+  the load, so a lightly touching pair is still pushed apart):
   squeeze ``f_sq = -squeeze_factor*(3*pi*eta/(2*h**3))*G*g'`` with
   ``G = ro**4 - ri**4 - (ro**2 - ri**2)**2/ln(ro/ri)`` and ``h = max(g,
   min_film)`` [STD]; while the gap opens (``g' > 0``) the suction it can pull
@@ -119,15 +122,15 @@ class StackParams:
     contact_penetration: float = param(ADAMS_PENETRATION_SI, "m", "penetration at which the "
                                        "damping reaches its maximum (0.1 mm)", min=0.0,
                                        min_exclusive=True)
-    plate_stiffness: float = param(5.0e3, "N/m", "axial restoring stiffness of each plate to "
+    plate_stiffness: float = param(1.0e3, "N/m", "axial restoring stiffness of each plate to "
                                    "its initial position [ASSUMED]", min=0.0, min_exclusive=True)
     damping_ratio: float = param(1.0, "-", "damping ratio zeta of each plate on its restoring "
                                  "stiffness, c = 2*zeta*sqrt(k*m) (study: 0.729-2.297)", min=0.0)
     viscosity: float = param(0.07, "Pa*s", "dynamic viscosity of the oil (study: 0.05-0.09)",
                              min=0.0)
-    lift_coefficient: float = param(10.0, "-", "C_L of the hydrodynamic lift C_L*eta*dV*A/h "
+    lift_coefficient: float = param(4.0, "-", "C_L of the hydrodynamic lift C_L*eta*dV*A/h "
                                     "[ASSUMED; calibrated to the viscosity trend]", min=0.0)
-    squeeze_factor: float = param(0.05, "-", "fraction of the flat-annulus squeeze film that "
+    squeeze_factor: float = param(0.01, "-", "fraction of the flat-annulus squeeze film that "
                                   "acts (groove relief) [ASSUMED]", min=0.0)
     min_film: float = param(5.0e-5, "m", "film thickness floor (composite roughness); the "
                             "film ramps in over 0..min_film [ASSUMED]", min=0.0, min_exclusive=True)
@@ -139,7 +142,7 @@ class StackParams:
                                        min=0.0, min_exclusive=True)
     friction_spline_radius: float = param(0.0505, "m", "spline radius of the friction plates "
                                           "(ID)", min=0.0, min_exclusive=True)
-    spline_velocity: float = param(1.0e-3, "m/s", "velocity scale of the smoothed spline "
+    spline_velocity: float = param(1.0e-2, "m/s", "velocity scale of the smoothed spline "
                                    "friction", min=0.0, min_exclusive=True)
     substeps: int = param(2, "-", "integration steps per call (per 1 ms device period)", min=1)
 
@@ -306,12 +309,16 @@ class PlateStack:
             fsq = np.where(opening, -self._f_cav * th, -kq * gd)
             dfsq_dgd = np.where(opening, -kq * sech2, -kq)
             dfsq_dg = np.where(opening, -sech2 * dkq * gd, -dkq * gd)
+        # lift: full on an open gap, fading out over the first d_max of penetration
+        sp, dsp = _step3(np.where(fm, -g, 0.0), p.contact_penetration)
+        sl = np.where(fm, 1.0 - sp, 0.0)
+        dsl = np.where(fm, dsp, 0.0)                 # d(sl)/dg = +dsp
         lift0 = p.lift_coefficient * eta * self._dv * self._area
         fl = lift0 / h
         dfl = -fl / h * dh
-        f_film = s * (fsq + fl)
+        f_film = s * fsq + sl * fl
         f = f_contact + f_film
-        a = a + ds * (fsq + fl) + s * (dfsq_dg + dfl)
+        a = a + ds * fsq + s * dfsq_dg + dsl * fl + sl * dfl
         b = b + s * dfsq_dgd
         if parts:
             return f_contact, f_film, s, h
