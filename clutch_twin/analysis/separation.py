@@ -314,10 +314,10 @@ def plot(out_dir: Path, t: np.ndarray, torque: np.ndarray, h0: np.ndarray,
     paths = []
     fig, ax = plt.subplots(figsize=(8, 4))
     ax.plot(t, torque, lw=1.0)
-    for tt, lab in ((ev.t_open, "opening"), (ev.t_end, "end of separation")):
+    for tt, lab, y in ((ev.t_open, "opening", 0.92), (ev.t_end, "end of separation", 0.82)):
         if math.isfinite(tt):
             ax.axvline(tt, ls="--", color="grey")
-            ax.text(tt, ax.get_ylim()[1] * 0.9, " " + lab, fontsize=8)
+            ax.text(tt, ax.get_ylim()[1] * y, " " + lab, fontsize=8)
     ax.set_xlabel("time [s]")
     ax.set_ylabel("pack torque [N·m]")
     ax.set_title("Separation torque")

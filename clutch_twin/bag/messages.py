@@ -406,3 +406,19 @@ def decode_status(raw: bytes | memoryview) -> dict[str, Any]:
         raise CdrError(f"{STATUS_TYPE}: truncated buffer of {len(raw)} bytes: {exc}") from None
     return {"level": level, "name": texts[0], "message": texts[1], "hardware_id": texts[2],
             "values": values}
+
+
+def encode_image_32fc1(stamp_ns: int, field: Any, frame_id: str = "") -> bytes:
+    """``sensor_msgs/Image`` (encoding ``32FC1``, little endian) of a 2-D float array."""
+    from .writer import default_typestore
+    arr = np.ascontiguousarray(np.asarray(field, dtype="<f4"))
+    if arr.ndim != 2:
+        raise CdrError(f"an image needs a 2-D array, got shape {arr.shape}")
+    ts = default_typestore()
+    sec, nsec = _split_stamp(int(stamp_ns))
+    msg = ts.types["sensor_msgs/msg/Image"](
+        header=ts.types["std_msgs/msg/Header"](
+            stamp=ts.types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec), frame_id=frame_id),
+        height=arr.shape[0], width=arr.shape[1], encoding="32FC1", is_bigendian=0,
+        step=4 * arr.shape[1], data=np.frombuffer(arr.tobytes(), dtype=np.uint8))
+    return bytes(ts.serialize_cdr(msg, "sensor_msgs/msg/Image"))

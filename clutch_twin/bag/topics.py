@@ -148,3 +148,26 @@ def bench_topics(packs: Sequence[str]) -> list[TopicSpec]:
         TopicSpec("/clock", CLOCK_TYPE, None, "clock",
                   "simulated time, only in sim-time mode"),
     ]
+
+
+IMAGE_TYPE = "sensor_msgs/msg/Image"
+"""Type of ``truth/temperature_field/<k>``: encoding ``32FC1``, ``height`` = radial cells
+(row 0 at the inner radius), ``width`` = axial cells (column 0 at face a), degC."""
+
+
+def plate_topics(packs: Sequence[str]) -> list[TopicSpec]:
+    """The plate-dynamics truth topics (DESIGN §3) of packs with a resolved plate stack.
+
+    ``truth/plates/<k>`` joints: ``piston``, ``steel_i``/``friction_i`` (position =
+    displacement from rest [m], velocity [m/s], effort = net axial force [N]),
+    ``gap_i`` (position = gap [m], velocity = gap rate [m/s], effort = film force
+    [N]) and ``contact_i`` (position = penetration [m], velocity = its rate,
+    effort = contact force [N]), ``i`` counted from the piston.
+    """
+    out = []
+    for k in check_packs(packs):
+        out.append(TopicSpec(f"truth/plates/{k}", JOINT_STATE_TYPE, 1000.0, "truth",
+                             f"plate-stack axial state of pack {k}: piston, plates, gaps, contacts"))
+        out.append(TopicSpec(f"truth/temperature_field/{k}", IMAGE_TYPE, 10.0, "truth",
+                             f"steel-plate temperature field of pack {k} (r x z, 32FC1) [degC]"))
+    return out

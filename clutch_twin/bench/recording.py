@@ -16,8 +16,8 @@ import numpy as np
 
 from ..bag.bulk import FixedLayout
 from ..bag.messages import (JointStateEncoder, encode_bool, encode_float64, encode_fluid_pressure,
-                            encode_status, encode_temperature)
-from ..bag.topics import STATUS_LEVELS, bench_topics, full_name
+                            encode_image_32fc1, encode_status, encode_temperature)
+from ..bag.topics import STATUS_LEVELS, bench_topics, full_name, plate_topics
 from ..bag.writer import BagWriter
 
 
@@ -58,6 +58,7 @@ class BenchRecording:
                 self._buf[f"{kind}/pressure/{k}"] = _Buffered(pressure)
                 self._buf[f"{kind}/temperature/{k}"] = _Buffered(temperature)
         self._events: list[tuple[int, str, bytes]] = []
+        self._namespace = namespace
         self.packs = list(packs)
         self._periodic: tuple | None = None
         self.count = 0
@@ -110,6 +111,30 @@ class BenchRecording:
                 pair("sensors/torque_speed/output"),
                 [pair(f"truth/pressure/{k}") for k in ks], [pair(f"sensors/pressure/{k}") for k in ks],
                 [pair(f"truth/temperature/{k}") for k in ks], [pair(f"sensors/temperature/{k}") for k in ks])
+
+    def add_plates(self, k: str, joint_names: Sequence[str]) -> None:
+        """Register ``truth/plates/<k>`` and ``truth/temperature_field/<k>`` (a stacked pack)."""
+        for spec in plate_topics([k]):
+            self.handles[spec.name] = self.writer.add_topic(full_name(spec.name, self._namespace),
+                                                            spec.msgtype)
+        n = len(joint_names)
+        enc = JointStateEncoder(list(joint_names))
+        self._buf[f"truth/plates/{k}"] = _Buffered(
+            FixedLayout(lambda t, v: enc.encode(t, v[:n], v[n:2 * n], v[2 * n:]), 3 * n))
+
+    def plates(self, stamp_ns: int, k: str, position: Sequence[float], velocity: Sequence[float],
+               effort: Sequence[float]) -> None:
+        """One ``truth/plates/<k>`` sample."""
+        b = self._buf[f"truth/plates/{k}"]
+        b.stamps.append(stamp_ns)
+        b.values.extend(position)
+        b.values.extend(velocity)
+        b.values.extend(effort)
+
+    def temperature_field(self, stamp_ns: int, k: str, field: np.ndarray) -> None:
+        """One ``truth/temperature_field/<k>`` image (32FC1, rows = radius, columns = z)."""
+        self._events.append((stamp_ns, f"truth/temperature_field/{k}",
+                             encode_image_32fc1(stamp_ns, field, k)))
 
     def flush_periodic(self) -> None:
         """Serialize and write the buffered periodic topics."""

@@ -104,6 +104,11 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
     max_steps = int(math.ceil(max_duration / period))
     writer = BagWriter(out, storage=storage, force=force) if out is not None else None
     rec = BenchRecording(writer, packs, dev.truth.names) if writer is not None else None
+    stacked = [(k, el) for k, el in dev.plant.elements.items() if hasattr(el, "plate_joints")]
+    field_every = max(1, int(round(0.1 / period)))          # truth/temperature_field at 10 Hz
+    if rec is not None:
+        for k, el in stacked:
+            rec.add_plates(k, el.plate_joints()[0])
     last_sent: dict[str, float] = {}
     fast_every, ir_every, p_every = every["fast"], every["ir"], every["pressure"]
     tt_every, status_every, hb_every = every["truth_temp"], every["status"], every["heartbeat"]
@@ -153,6 +158,12 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
             if rec is not None:
                 rec.period(int(round(tr.t * NS)), tr, readings, [v.pressure for _, v in valves],
                            n % fast_every == 0, n % p_every == 0, n % tt_every == 0, n % ir_every == 0)
+                for k, el in stacked:
+                    stamp_k = int(round(tr.t * NS))
+                    _, pos, vel, eff = el.plate_joints()
+                    rec.plates(stamp_k, k, pos, vel, eff)
+                    if n % field_every == 0:
+                        rec.temperature_field(stamp_k, k, el.temperature_field())
             eff = tr.effort
             fp = plant.friction_power
             temp = tr.temperature
@@ -180,8 +191,9 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
         s.peak_friction_power = powers[k]
         s.max_temperature = max_temp[k]
         s.friction_work = dev.plant.pack_work(k)
-        th = dev.plant.thermal[k]
-        s.heat_to_oil, s.heat_stored = th.heat_to_oil, th.heat_stored
+        th = dev.plant.thermal.get(k) or getattr(dev.plant.elements[k], "field", None)
+        if th is not None:
+            s.heat_to_oil, s.heat_stored = th.heat_to_oil, th.heat_stored
         if s.peak_torque > 0.0:
             thr = 0.01 * s.peak_torque
             s.torque_rise_time = t0 + (next(i for i, x in enumerate(e) if x > thr) + 1) * period

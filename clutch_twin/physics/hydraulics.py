@@ -81,6 +81,10 @@ class HydraulicParams:
                                        min=0.0)
     valve_time_constant: float = param(0.005, "s", "solenoid lag of the valve outlet pressure "
                                        "when it rises [ASSUMED]", min=0.0)
+    force_output: str = param("clamp", "-", "what normal_force reports: clamp (plate clamp force "
+                              "of the quasi-static piston) or piston (hydraulic piston force p*A, "
+                              "for a pack that resolves its plate stack)",
+                              choices=("clamp", "piston"))
 
     def check(self) -> None:
         """Cross-field rules: supply within the pack limit, a reachable kiss point."""
@@ -114,6 +118,7 @@ class ClutchHydraulics:
         self.params = params
         p = params
         self._proportional = p.valve_type == "proportional"
+        self._piston_output = p.force_output == "piston"
         self._line = float(p.line_pressure)
         self._qc = float(p.charge_flow)
         self._g = p.charge_flow / p.valve_pressure_drop
@@ -157,7 +162,12 @@ class ClutchHydraulics:
 
     @property
     def normal_force(self) -> float:
-        """Clamp force on the plates ``p*A - B*(stroke + y0)`` [N]; 0 before the kiss point."""
+        """Clamp force on the plates ``p*A - B*(stroke + y0)`` [N]; 0 before the kiss point.
+
+        With ``force_output: piston``: the hydraulic piston force ``p*A`` [N].
+        """
+        if self._piston_output:
+            return self.pressure * self._area
         f = (self.pressure - self.kiss_pressure) * self._area
         return f if f > 0.0 else 0.0
 

@@ -1,0 +1,125 @@
+"""Wet pack with a resolved plate stack (separation bench): ``type: stacked_wet_pack``.
+
+The pack's torque follows its plate stack (:mod:`clutch_twin.physics.plate_stack`):
+every friction interface transmits ``mu*F_c,i*r_m`` from its own contact force,
+so the element's normal force is the stack's mean interface contact force
+``fn = sum(F_c,i)/z`` and ``TORQUE = cgeo*fn*mu`` (``cgeo = z*r_m``) is their
+sum; the open interfaces add the film drag ``sum(pi*eta*(ro^4 - ri^4)/(2*h_i))*wr``
+(``DRAG``; it replaces the wet pack's constant ``drag_coefficient``, which must
+be 0 here).  The input ``u`` is the *hydraulic piston force* ``p*A`` -- the
+valve must be configured with ``force_output: piston`` -- because the stack
+resolves the piston, the return spring and the plates itself.
+
+Per device period the driveline sees the stack's contact forces as constants
+(``FN`` is hoisted once per period); after the period the stack advances with
+the period's piston force, the last slip and ``mu(slip)``, and the temperature
+field of the steel plate next to the most loaded interface
+(:mod:`clutch_twin.physics.plate_field`) advances with that plate's two face
+pressures.  ``temperature`` is the true tab temperature at the outer radius
+(what the IR sensor reads through its lag).
+
+Params-file sections: the pack's keys (``PackParams``), ``stack.*``
+(``StackParams``; its radii follow the pack's ``r_outer``/``r_inner``) and
+``field.*`` (``FieldParams``).
+"""
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from ..friction import FrictionLaw, TemperatureFriction
+from ..plate_field import FieldParams, PlateField
+from ..plate_stack import PlateStack, StackParams
+from ..separation_run import field_plate_faces
+from .base import ElementError, FrictionElement
+from .registry import register
+from .wet_pack import PackParams
+
+
+@register
+class StackedWetPack(FrictionElement):
+    """Wet pack whose torque follows its plate stack; see the module docstring."""
+
+    type_name = "stacked_wet_pack"
+    Params = PackParams
+    input = "clamp_force"
+    Sections = {"stack": StackParams, "field": FieldParams}
+    FN = "stack_fn(u)"
+    TORQUE = "cgeo * fn * mu"
+    CAPACITY = "peak * cgeo * fn * mu0"
+    DRAG = "stack_drag(wr)"
+
+    def __init__(self, name: str, params: PackParams, a: str | None, b: str,
+                 stack: StackParams | None = None, field: FieldParams | None = None) -> None:
+        self.pack = params
+        stack = stack or StackParams()
+        if params.drag_coefficient != 0.0:
+            raise ElementError("drag_coefficient", "must be 0 for a stacked_wet_pack (the "
+                               "stack's film drag replaces it)")
+        if params.friction_surfaces != 2 * stack.friction_plates:
+            raise ElementError("stack.friction_plates", f"{stack.friction_plates} friction "
+                               f"plates give {2 * stack.friction_plates} friction surfaces, "
+                               f"but friction_surfaces is {params.friction_surfaces}")
+        stack = dataclasses.replace(stack, r_outer=params.r_outer, r_inner=params.r_inner)
+        self.stack = PlateStack(stack)
+        field = field or FieldParams()
+        self.field = PlateField(dataclasses.replace(field, r_outer=params.r_outer,
+                                                    r_inner=params.r_inner))
+        self._u = 0.0
+        self._wr = 0.0
+        self._fn = 0.0
+        self._drag = self.stack.drag_coefficient
+        self._faces: tuple[int, int] | None = None
+        super().__init__(name, params, a, b, params.ratio)
+
+    def law(self) -> FrictionLaw:
+        return self.pack.make_law()
+
+    def constants(self) -> dict[str, Any]:
+        p = self.pack
+        return {"cgeo": p.cgeo, "peak": p.peak, "stack_fn": self._stack_fn,
+                "stack_drag": self._stack_drag}
+
+    # called by the driveline -------------------------------------------------------
+    def _stack_fn(self, u: float) -> float:
+        self._u = u
+        return self._fn
+
+    def _stack_drag(self, wr: float) -> float:
+        self._wr = wr
+        return self._drag * wr
+
+    # after every device period ---------------------------------------------------------
+    def after_period(self, period: float, friction_power: float) -> None:
+        """Advance the stack and the field over the period just solved."""
+        wr = 0.0 if self.mode == 0 else self._wr
+        self._wr = 0.0
+        mu = self._law.mu(wr)
+        st = self.stack
+        st.step(period, self._u / st.params.piston_area, wr, mu)
+        self._fn = float(st.contact_force.sum()) / st.z
+        self._drag = st.drag_coefficient
+        if self._faces is None and st.contact_force.max() > 0.0:
+            self._faces = field_plate_faces(st)
+        fa, fb = self._faces if self._faces is not None else (0, 0)
+        area = st.params.face_area
+        self.field.step(period, wr, mu, st.contact_force[fa] / area, st.contact_force[fb] / area)
+        if isinstance(self._law, TemperatureFriction):
+            self._law.temperature = self.field.tab_temperature
+
+    @property
+    def temperature(self) -> float:
+        """True steel-plate tab temperature at the outer radius [degC]."""
+        return self.field.tab_temperature
+
+    # truth -------------------------------------------------------------------------------
+    def plate_joints(self) -> tuple[list[str], np.ndarray, np.ndarray, np.ndarray]:
+        """``truth/plates/<k>``: names, position, velocity, effort (see PlateStack.joint_values)."""
+        pos, vel, eff = self.stack.joint_values()
+        return self.stack.joint_names(), pos, vel, eff
+
+    def temperature_field(self) -> np.ndarray:
+        """Steel-plate field (nr, nz) [degC], rows from the inner radius."""
+        return self.field.temperature
