@@ -9,6 +9,9 @@
    scipy.integrate.solve_ivp (RK45) with a lock-up event, restarted every 1 ms
    because the device inputs change every period.  Its tolerance is tightened
    until its peak friction torque is within 0.5 % of ours.  Printed as a ratio.
+3. RTF of config/programs/separation.yaml on config/separation_bench.yaml (plate
+   stack, oil film, temperature field; truth/plates at 1 kHz and the field at
+   10 Hz in the bag).  Goal (issue 10): RTF >= 5 with the full bag.
 
 Run: .venv/bin/python benchmarks/run_speed.py
 """
@@ -36,8 +39,8 @@ from clutch_twin.programs.schema import load_program  # noqa: E402
 CONFIG = ROOT / "config" / "hmcvt.yaml"
 
 
-def rtf(program: str, record: bool) -> tuple[float, float, object]:
-    cfg = load_bench_config(CONFIG)
+def rtf(program: str, record: bool, config: Path = CONFIG) -> tuple[float, float, object]:
+    cfg = load_bench_config(config)
     prog = load_program(ROOT / "config" / "programs" / program, cfg.packs)
     best, result = math.inf, None
     for _ in range(3):
@@ -117,6 +120,12 @@ def main() -> None:
               f"RTF {r:.1f} (goal >= 20), {res.messages} messages")
         r2, wall2, _ = rtf(program, record=False)
         print(f"{program:<16} without bag:    RTF {r2:.1f}")
+    sep_cfg = ROOT / "config" / "separation_bench.yaml"
+    for record in (True, False):
+        r, wall, res = rtf("separation.yaml", record=record, config=sep_cfg)
+        print(f"separation.yaml on separation_bench.yaml {'with recording' if record else 'without bag'}: "
+              f"{res.duration:.3f} s simulated in {wall:.3f} s wall, RTF {r:.1f} (goal >= 5)"
+              + (f", {res.messages} messages" if record else ""))
     _, wall_ours, ours = rtf("engage.yaml", record=False)
     peak_ours = ours.packs["k1"].peak_torque
     rtol = 1e-3

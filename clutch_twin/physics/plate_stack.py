@@ -186,7 +186,7 @@ class StackParams:
 
 def _step3(x: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
     """ADAMS cubic ``step(x; 0, 0, h, 1)`` and its derivative, elementwise."""
-    u = np.clip(x / h, 0.0, 1.0)
+    u = np.minimum(np.maximum(x * (1.0 / h), 0.0), 1.0)
     s = u * u * (3.0 - 2.0 * u)
     ds = np.where((x > 0.0) & (x < h), 6.0 * u * (1.0 - u) / h, 0.0)
     return s, ds
@@ -199,6 +199,12 @@ class StackConvergenceError(RuntimeError):
 class PlateStack:
     """Piston and plates of one wet pack; ``step(dt, pressure, dw, mu)`` advances ``dt``.
 
+    A stack at rest (every speed below ``QUIET_SPEED``, every net force below
+    ``QUIET_FORCE``) whose inputs have not moved since its last integrated
+    step by more than the equivalent of ``QUIET_FORCE`` (piston force, lift at
+    ``min_film``, torque change of 1e-6 N*m) is not integrated: the step only
+    advances the time and the work counters.
+
     State: ``x``, ``v`` [m, m/s] of bodies 0..N (see the module docstring).
     After each step: ``gap`` [m] and ``gap_rate`` [m/s] of the friction
     interfaces (``z`` values), ``contact_force`` and ``film_force`` [N] of
@@ -208,6 +214,9 @@ class PlateStack:
     contact force), ``contact_work``, ``drag_work`` [J] (cumulative),
     ``time`` [s].
     """
+
+    QUIET_SPEED = 1.0e-7      # m/s
+    QUIET_FORCE = 1.0e-3      # N
 
     def __init__(self, params: StackParams) -> None:
         check_bounds(params)
@@ -256,6 +265,9 @@ class PlateStack:
         self._eta = float(p.viscosity)
         self._dv = 0.0
         self.newton_failures = 0
+        self.skipped_steps = 0
+        self._quiet = False
+        self._last_inputs = (0.0, 0.0, 0.0)
         self._update_outputs(0.0, 0.0)
 
     # ------------------------------------------------------------------ forces
@@ -403,8 +415,17 @@ class PlateStack:
         if not math.isfinite(pressure) or not math.isfinite(dw) or not mu >= 0.0:
             raise ValueError(f"pressure, dw must be finite and mu >= 0, got "
                              f"{pressure!r}, {dw!r}, {mu!r}")
-        self.pressure = max(0.0, float(pressure))
+        pressure = max(0.0, float(pressure))
+        if self._quiet and self._skip_ok(pressure, dw, mu):
+            # at rest and the inputs (within QUIET_FORCE) as at the last integrated step
+            self.time += dt
+            self.contact_work += abs(self.contact_torque * dw) * dt
+            self.drag_work += abs(self.drag_torque * dw) * dt
+            self.skipped_steps += 1
+            return self.torque
+        self.pressure = pressure
         self._dv = self._r_m * abs(dw)
+        self._last_inputs = (pressure, abs(dw), mu)
         n_sub = int(self.params.substeps)
         h = dt / n_sub
         t_start = self.time
@@ -416,7 +437,19 @@ class PlateStack:
             cap = self.params.spline_friction * np.abs(self._plate_torque) / self._r_spline
             self._spline_cap = np.concatenate(([0.0], cap))
         self.time = t_start + dt
+        self._quiet = (float(np.max(np.abs(self.v))) < self.QUIET_SPEED
+                       and float(np.max(np.abs(self.net_force))) < self.QUIET_FORCE)
         return self.torque
+
+    def _skip_ok(self, pressure: float, dw: float, mu: float) -> bool:
+        p0, w0, mu0 = self._last_inputs
+        f = self.QUIET_FORCE
+        if abs(pressure - p0) * self.params.piston_area > f:
+            return False
+        lift = self.params.lift_coefficient * self._eta * self._r_m * self._area / self._h_min_now
+        if abs(abs(dw) - w0) * lift > f:
+            return False
+        return abs(mu - mu0) * float(np.max(self.contact_force, initial=0.0)) * self._r_m <= 1e-6
 
     def _update_outputs(self, dw: float, mu: float) -> None:
         g, gd = self._gaps(self.x, self.v)
@@ -433,7 +466,10 @@ class PlateStack:
         self.film_force = ff[sl].copy()
         sign = 1.0 if dw > 0.0 else (-1.0 if dw < 0.0 else 0.0)
         self.interface_torque = mu * self.contact_force * self._r_m * sign
-        self.drag_torque_k = s[sl] * self._drag_geo * self._eta * dw / h[sl]
+        coef_k = s[sl] * self._drag_geo * self._eta / h[sl]
+        self._drag_coef = float(coef_k.sum())
+        self._h_min_now = float(h[sl].min())
+        self.drag_torque_k = coef_k * dw
         self.contact_torque = float(self.interface_torque.sum())
         self.drag_torque = float(self.drag_torque_k.sum())
         self.torque = self.contact_torque + self.drag_torque
@@ -449,10 +485,7 @@ class PlateStack:
     @property
     def drag_coefficient(self) -> float:
         """Drag torque per rad/s of slip of the whole pack now, ``sum s*G_d*eta/h`` [N*m*s/rad]."""
-        g, gd = self._gaps(self.x, self.v)
-        _, _, s, h = self._interface(g, gd, parts=True)
-        sl = slice(2, self.n_bodies)
-        return float(np.sum(s[sl] * self._drag_geo * self._eta / h[sl]))
+        return self._drag_coef
 
     def joint_names(self) -> list[str]:
         """Names of the ``truth/plates/<k>`` joints: bodies, gaps, contacts."""

@@ -14,8 +14,8 @@ Per device period the driveline sees the stack's contact forces as constants
 (``FN`` is hoisted once per period); after the period the stack advances with
 the period's piston force, the last slip and ``mu(slip)``, and the temperature
 field of the steel plate next to the most loaded interface
-(:mod:`clutch_twin.physics.plate_field`) advances with that plate's two face
-pressures.  ``temperature`` is the true tab temperature at the outer radius
+(:mod:`clutch_twin.physics.plate_field`) advances every ``FIELD_PERIODS``
+periods with the mean local friction power of that plate's two faces.  ``temperature`` is the true tab temperature at the outer radius
 (what the IR sensor reads through its lag).
 
 Params-file sections: the pack's keys (``PackParams``), ``stack.*``
@@ -50,6 +50,7 @@ class StackedWetPack(FrictionElement):
     TORQUE = "cgeo * fn * mu"
     CAPACITY = "peak * cgeo * fn * mu0"
     DRAG = "stack_drag(wr)"
+    FIELD_PERIODS = 5           # temperature field step = 5 device periods (5 ms)
 
     def __init__(self, name: str, params: PackParams, a: str | None, b: str,
                  stack: StackParams | None = None, field: FieldParams | None = None) -> None:
@@ -72,6 +73,8 @@ class StackedWetPack(FrictionElement):
         self._fn = 0.0
         self._drag = self.stack.drag_coefficient
         self._faces: tuple[int, int] | None = None
+        self._qa = self._qb = 0.0
+        self._n_acc = 0
         super().__init__(name, params, a, b, params.ratio)
 
     def law(self) -> FrictionLaw:
@@ -105,7 +108,18 @@ class StackedWetPack(FrictionElement):
             self._faces = field_plate_faces(st)
         fa, fb = self._faces if self._faces is not None else (0, 0)
         area = st.params.face_area
-        self.field.step(period, wr, mu, st.contact_force[fa] / area, st.contact_force[fb] / area)
+        pa, pb = st.contact_force[fa] / area, st.contact_force[fb] / area
+        # the field steps every FIELD_PERIODS periods with the mean local friction power
+        # mu*p*|w| of each face (energy-exact; contact state of the last period)
+        self._qa += mu * pa * abs(wr)
+        self._qb += mu * pb * abs(wr)
+        self._n_acc += 1
+        if self._n_acc >= self.FIELD_PERIODS:
+            n = self._n_acc
+            self.field.step(n * period, 1.0, 1.0, self._qa / n, self._qb / n,
+                            contact_a=pa > 0.0, contact_b=pb > 0.0)
+            self._qa = self._qb = 0.0
+            self._n_acc = 0
         if isinstance(self._law, TemperatureFriction):
             self._law.temperature = self.field.tab_temperature
 
