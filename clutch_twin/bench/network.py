@@ -25,7 +25,8 @@ import math
 from typing import Any, Mapping, Sequence
 
 from ..config import ConfigError, build
-from ..physics.elements import FRICTION_TYPES
+from ..physics.elements import FRICTION_TYPES, ElementError
+from ..physics.params import ParamError
 from ..physics.network import (INPUT_CHANNELS, ConnectionSpec, FrictionSpec, InertiaSpec, NetworkError,
                                NetworkSpec, rigid_clusters)
 
@@ -147,6 +148,12 @@ def parse_network(values: Mapping[str, Any], *, file: str, prefix: str = "clutch
         own = {k: v for k, v in g.items() if k not in flanges and k not in ("input", "initial_slip")
                and k.split(".", 1)[0] not in cls.Sections}
         params = build(cls.Params, own, file=file, prefix=where)
+        check_sections = getattr(cls, "check_sections", None)
+        if check_sections is not None:              # cross-section rules of the element type
+            try:
+                check_sections(params, sections)
+            except (ElementError, ParamError) as exc:
+                raise ConfigError(file, f"{where}.{exc.key}", exc.reason) from None
         a = None if cls.grounded else g["a"]
         b = g["at"] if cls.grounded else g["b"]
         frictions.append(FrictionSpec(name, cls, params, a, b, sections, channel, slip))

@@ -3,10 +3,13 @@
 The pack's torque follows its plate stack (:mod:`clutch_twin.physics.plate_stack`):
 every friction interface transmits ``mu*F_c,i*r_m`` from its own contact force,
 so the element's normal force is the stack's mean interface contact force
-``fn = sum(F_c,i)/z`` and ``TORQUE = cgeo*fn*mu`` (``cgeo = z*r_m``) is their
-sum; the open interfaces add the film drag ``sum(pi*eta*(ro^4 - ri^4)/(2*h_i))*wr``
-(``DRAG``; it replaces the wet pack's constant ``drag_coefficient``, which must
-be 0 here).  The input ``u`` is the *hydraulic piston force* ``p*A`` -- the
+``fn = sum(F_c,i)/z`` and ``TORQUE = cgeo*fn*mu + T_drag`` (``cgeo = z*r_m``)
+is their sum plus the film drag of the open interfaces ``T_drag =
+sum(pi*eta*(ro^4 - ri^4)/(2*h_i))*|wr|`` (it replaces the wet pack's constant
+``drag_coefficient``, which must be 0 here).  The drag is part of the sliding
+torque, so it is in the truth joint's effort and in the pack's friction work
+(its heat is counted); an open pack keeps ``fn = FN_OPEN`` (1e-9 N), so it
+slides instead of going free.  The input ``u`` is the *hydraulic piston force* ``p*A`` -- the
 valve must be configured with ``force_output: piston`` -- because the stack
 resolves the piston, the return spring and the plates itself.
 
@@ -46,23 +49,18 @@ class StackedWetPack(FrictionElement):
     Params = PackParams
     input = "clamp_force"
     Sections = {"stack": StackParams, "field": FieldParams}
-    FN = "stack_fn(u)"
-    TORQUE = "cgeo * fn * mu"
+    FN = "stack_fn(u, wr)"
+    TORQUE = "cgeo * fn * mu + stack_drag()"
     CAPACITY = "peak * cgeo * fn * mu0"
-    DRAG = "stack_drag(wr)"
+    DRAG = None
+    FN_OPEN = 1.0e-9            # N: normal force of the open pack (keeps it sliding, never free)
     FIELD_PERIODS = 5           # temperature field step = 5 device periods (5 ms)
 
     def __init__(self, name: str, params: PackParams, a: str | None, b: str,
                  stack: StackParams | None = None, field: FieldParams | None = None) -> None:
         self.pack = params
         stack = stack or StackParams()
-        if params.drag_coefficient != 0.0:
-            raise ElementError("drag_coefficient", "must be 0 for a stacked_wet_pack (the "
-                               "stack's film drag replaces it)")
-        if params.friction_surfaces != 2 * stack.friction_plates:
-            raise ElementError("stack.friction_plates", f"{stack.friction_plates} friction "
-                               f"plates give {2 * stack.friction_plates} friction surfaces, "
-                               f"but friction_surfaces is {params.friction_surfaces}")
+        self.check_sections(params, {"stack": stack})
         stack = dataclasses.replace(stack, r_outer=params.r_outer, r_inner=params.r_inner)
         self.stack = PlateStack(stack)
         field = field or FieldParams()
@@ -70,12 +68,24 @@ class StackedWetPack(FrictionElement):
                                                     r_inner=params.r_inner))
         self._u = 0.0
         self._wr = 0.0
-        self._fn = 0.0
+        self._fn = self.FN_OPEN
         self._drag = self.stack.drag_coefficient
         self._faces: tuple[int, int] | None = None
         self._qa = self._qb = 0.0
         self._n_acc = 0
         super().__init__(name, params, a, b, params.ratio)
+
+    @staticmethod
+    def check_sections(params: PackParams, sections: dict[str, Any]) -> None:
+        """Cross-section rules (ElementError naming the key relative to the element)."""
+        stack = sections.get("stack") or StackParams()
+        if params.drag_coefficient != 0.0:
+            raise ElementError("drag_coefficient", "must be 0 for a stacked_wet_pack (the "
+                               "stack's film drag replaces it)")
+        if params.friction_surfaces != 2 * stack.friction_plates:
+            raise ElementError("stack.friction_plates", f"{stack.friction_plates} friction "
+                               f"plates give {2 * stack.friction_plates} friction surfaces, "
+                               f"but friction_surfaces is {params.friction_surfaces}")
 
     def law(self) -> FrictionLaw:
         return self.pack.make_law()
@@ -86,23 +96,22 @@ class StackedWetPack(FrictionElement):
                 "stack_drag": self._stack_drag}
 
     # called by the driveline -------------------------------------------------------
-    def _stack_fn(self, u: float) -> float:
+    def _stack_fn(self, u: float, wr: float) -> float:
         self._u = u
+        self._wr = wr
         return self._fn
 
-    def _stack_drag(self, wr: float) -> float:
-        self._wr = wr
-        return self._drag * wr
+    def _stack_drag(self) -> float:
+        return self._drag * abs(self._wr)
 
     # after every device period ---------------------------------------------------------
     def after_period(self, period: float, friction_power: float) -> None:
         """Advance the stack and the field over the period just solved."""
         wr = 0.0 if self.mode == 0 else self._wr
-        self._wr = 0.0
         mu = self._law.mu(wr)
         st = self.stack
         st.step(period, self._u / st.params.piston_area, wr, mu)
-        self._fn = float(st.contact_force.sum()) / st.z
+        self._fn = max(float(st.contact_force.sum()) / st.z, self.FN_OPEN)
         self._drag = st.drag_coefficient
         if self._faces is None and st.contact_force.max() > 0.0:
             self._faces = field_plate_faces(st)

@@ -1,0 +1,110 @@
+"""The separation bench end to end: stacked pack in the network, truth topics, analyze, bad input."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from clutch_twin.bag.reader import read_topics
+from clutch_twin.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+BENCH = ROOT / "config" / "separation_bench.yaml"
+PROGRAM = ROOT / "config" / "programs" / "separation.yaml"
+
+SHORT_PROGRAM = """\
+name: separation_short
+limits:
+  max_plate_temperature: 350.0
+steps:
+  - name: hold output, spin up
+    set: {brake_current: 2.0, motor_speed: 75.40, valve: {k1: 0.0}}
+    wait: {time: 0.6}
+  - name: press
+    set: {valve: {k1: 1.0}}
+    wait: {time: 0.5}
+  - name: separate
+    set: {valve: {k1: 0.0}}
+    wait: {time: 0.9}
+"""
+
+
+@pytest.fixture(scope="module")
+def bench_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    tmp = tmp_path_factory.mktemp("sep")
+    program = tmp / "separation_short.yaml"
+    program.write_text(SHORT_PROGRAM)
+    out = tmp / "bag"
+    assert main(["run", "--config", str(BENCH), "--program", str(program), "--out", str(out)]) == 0
+    return out
+
+
+def test_bag_holds_the_plate_and_field_truth_topics(bench_bag: Path):
+    data = read_topics(bench_bag)
+    plates = data["/bench/truth/plates/k1"]
+    names = list(plates.names)
+    assert names[:3] == ["piston", "steel_1", "friction_1"]
+    assert sum(n.startswith("gap_") for n in names) == 12
+    assert sum(n.startswith("contact_") for n in names) == 12
+    assert len(plates.t) == pytest.approx(2000, abs=2)          # 1 kHz over 2 s
+    field = data["/bench/truth/temperature_field/k1"]
+    assert len(field.t) == pytest.approx(20, abs=1)             # 10 Hz
+    assert int(field.fields["height"][0]) == 24 and int(field.fields["width"][0]) == 6
+
+
+def test_open_pack_torque_is_the_film_drag_of_the_recorded_gaps(bench_bag: Path):
+    data = read_topics(bench_bag)
+    plates, js = data["/bench/truth/plates/k1"], data["/bench/truth/joint_states"]
+    names = list(plates.names)
+    gaps = plates.fields["position"][-1, [i for i, n in enumerate(names) if n.startswith("gap_")]]
+    j = list(js.names).index("k1")
+    slip, torque = js.fields["velocity"][-1, j], js.fields["effort"][-1, j]
+    ro, ri, eta = 0.06545, 0.0505, 0.07
+    drag = np.sum(math.pi * eta * abs(slip) * (ro ** 4 - ri ** 4) / (2.0 * gaps))
+    assert np.all(gaps > 0.4e-3)
+    assert abs(torque) == pytest.approx(drag, rel=0.02)
+
+
+def test_analyze_separation_on_an_in_process_bag(bench_bag: Path, tmp_path: Path, capsys):
+    plots = tmp_path / "plots"
+    assert main(["analyze", "separation", str(bench_bag), "--json", "--plot", str(plots)]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert 0.0 < res["separation_time"] < 0.6
+    assert res["max_separation_speed_mm_s"] > 1.0
+    assert res["torque_peak"] > 100.0
+    assert res["mean_contact_stress"] > 1.0e5
+    assert res["temperature_rise"] > 0.5 and res["temperature_spread"] > 0.0
+    for png in ("separation_torque.png", "separation_h0.png", "separation_temperature_field.png"):
+        assert (plots / png).stat().st_size > 1000
+
+
+def test_analyze_separation_without_plate_topics_exits_2(tmp_path: Path, capsys):
+    from clutch_twin.bag.writer import BagWriter
+    from clutch_twin.bag import messages as M
+    out = tmp_path / "plain"
+    with BagWriter(out) as bag:
+        h = bag.add_topic("/bench/estop", M.BOOL_TYPE)
+        bag.write(h, 0, M.encode_bool(False))
+    assert main(["analyze", "separation", str(out)]) == 2
+    assert "truth/plates/k1" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("override, key", [
+    ("clutch_plant.k1.r_inner=0.07", "clutch_plant.k1.r_outer"),
+    ("clutch_plant.k1.stack.nominal_gap=0", "clutch_plant.k1.stack.nominal_gap"),
+    ("clutch_plant.k1.stack.viscosity=-0.01", "clutch_plant.k1.stack.viscosity"),
+    ("clutch_plant.k1.stack.steel_plates=6", "clutch_plant.k1.stack.steel_plates"),
+    ("clutch_plant.k1.friction_surfaces=10", "clutch_plant.k1.stack.friction_plates"),
+    ("clutch_plant.k1.drag_coefficient=0.05", "clutch_plant.k1.drag_coefficient"),
+])
+def test_non_physical_separation_bench_exits_2_naming_the_key(override, key, tmp_path, capsys):
+    out = tmp_path / "bag"
+    rc = main(["run", "--config", str(BENCH), "--program", str(PROGRAM), "--out", str(out),
+               "--set", override])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert f"{key}:" in err and "separation_bench.yaml" in err
+    assert not out.exists()
