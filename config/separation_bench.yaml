@@ -27,8 +27,8 @@
       chamber_volume: 2.0e-5       # m³; [ASSUMED]
       bulk_modulus: 1.2e+9         # Pa
       leak_coefficient: 1.5e-12    # m³/(s·Pa); [ASSUMED]
-      valve_pressure_drop: 2.0e+5  # Pa; [ASSUMED]
-      drain_time_constant: 0.05    # s; gradual decline (separation study)
+      valve_pressure_drop: 5.0e+4  # Pa; [ASSUMED] large drain ports: the piston returns before the plates
+      drain_time_constant: 0.02    # s; [ASSUMED] gradual decline (separation study), faster than the plates
       valve_time_constant: 0.005   # s; [ASSUMED]
       force_output: piston         # the plate stack resolves piston, spring and plates
 

@@ -201,3 +201,75 @@ def test_ir_sensor_lags_the_tab_by_its_response_time():
     instant = _heat(FieldParams(ir_time_constant=0.0))
     assert instant.ir_reading == pytest.approx(instant.tab_temperature)
     assert 20.0 < lagged.ir_reading < lagged.tab_temperature
+
+
+# ---------------------------------------------------------------- analysis on synthetic arrays
+def _synthetic_torque(freq: float = 40.0, amp: float = 2.0):
+    t = np.arange(0, 1.0, 1e-3)
+    tq = np.where(t < 0.3, 200.0 * t / 0.3, 0.0)
+    tq = np.where((t >= 0.3) & (t < 0.35), 200.0 * (0.35 - t) / 0.05, tq)
+    after = t >= 0.35
+    tq = np.where(after, 3.0 - amp * np.cos(2 * np.pi * freq * (t - 0.35)), tq)
+    return t, tq
+
+
+def test_torque_metrics_recover_a_known_oscillation():
+    t, tq = _synthetic_torque(40.0, 2.0)
+    m = sep.torque_metrics(t, tq)
+    assert m.peak == pytest.approx(200.0, rel=1e-2)
+    assert m.t_peak == pytest.approx(0.3, abs=2e-3)
+    assert m.oscillation_frequency == pytest.approx(40.0, rel=0.02)
+    assert m.oscillation_amplitude == pytest.approx(2.0, rel=0.05)
+
+
+def test_torque_without_oscillation_has_no_frequency():
+    t = np.arange(0, 1.0, 1e-3)
+    tq = np.where(t < 0.3, 100.0, 100.0 * np.exp(-(t - 0.3) / 0.02))
+    assert math.isnan(sep.torque_metrics(t, tq).oscillation_frequency)
+
+
+def test_separation_events_follow_the_documented_definitions():
+    t = np.arange(0, 1.0, 1e-3)
+    n = len(t)
+    x = np.zeros((n, 3))
+    x[:, 0] = np.clip((t - 0.1) * 10.0, 0.0, 1e-3)          # piston leaves rest at 0.1 s
+    x[t >= 0.5, 0] = 1e-3 * np.exp(-(t[t >= 0.5] - 0.5) / 0.02)
+    x[:, 1] = x[:, 0] * 0.5
+    x[:, 2] = x[:, 0] * 0.25
+    gap = np.full((n, 2), 0.5e-3)
+    gap[(t >= 0.2) & (t < 0.5)] = -1e-5
+    ev = sep.separation_events(t, x, gap, tol=25e-6)
+    assert t[ev.i_ref] == pytest.approx(0.1, abs=2e-3)
+    assert ev.t_open == pytest.approx(0.5, abs=1e-9)
+    # first sample with every body within 25 um: 1e-3*exp(-dt/0.02) <= 25e-6
+    assert ev.t_end == pytest.approx(0.5 + 0.02 * math.log(1e-3 / 25e-6), abs=1.5e-3)
+    labels = sep.phase_labels(gap, np.zeros(n), ev)
+    assert set(labels[(t >= 0.2) & (t < 0.5)]) == {"A0"}
+    assert labels[ev.i_open] == "B0" and labels[-1] == "B1" and labels[0] == "-"
+
+
+def test_closed_record_is_not_a_separation():
+    t = np.arange(0, 0.1, 1e-3)
+    x = np.zeros((len(t), 2))
+    x[50:, 0] = 1e-3
+    with pytest.raises(sep.SeparationError, match="still closed"):
+        sep.separation_events(t, x, np.full((len(t), 1), -1e-5), tol=25e-6)
+    with pytest.raises(sep.SeparationError, match="never all in contact"):
+        sep.separation_events(t, x, np.full((len(t), 1), 1e-4), tol=25e-6)
+
+
+def test_temperature_field_image_round_trips_through_a_bag(tmp_path):
+    from clutch_twin.bag import messages as M
+    from clutch_twin.bag.reader import read_topics
+    from clutch_twin.bag.writer import BagWriter
+    fields = [np.arange(12.0).reshape(4, 3) + 20.0 + k for k in range(3)]
+    with BagWriter(tmp_path / "b") as bag:
+        h = bag.add_topic("/bench/truth/temperature_field/k1", "sensor_msgs/msg/Image")
+        for k, f in enumerate(fields):
+            bag.write(h, k * 100_000_000, M.encode_image_32fc1(k * 100_000_000, f, "k1"))
+    td = read_topics(tmp_path / "b")["/bench/truth/temperature_field/k1"]
+    got = sep._decode_field(td)
+    assert got.shape == (3, 4, 3)
+    assert got == pytest.approx(np.array(fields))
+    rise, spread, i = sep.temperature_metrics(got)
+    assert (rise, spread, i) == (pytest.approx(2.0), pytest.approx(11.0), 2)
