@@ -1,7 +1,10 @@
 # Separation study (PHYSICS 1.1, 3.2): the brake holds the output, the pack is pressed
 # at 1.0 MPa while the drive turns at the speed difference under test, then the valve
 # drains and the pack separates; the plate temperature is recorded through the release.
-# For config/single_clutch.yaml (pack k1).  Units: rad/s, A, s.
+# For config/separation_bench.yaml (plate stack; `clutch-twin analyze separation`) and
+# config/single_clutch.yaml (pack k1).  Units: rad/s, A, s.  The speed difference is the
+# first step's motor_speed (brake held): 18.85/37.70/56.55/75.40 rad/s = 180/360/540/720
+# r/min; vary it with `clutch-twin sweep --vary program.steps[0].set.motor_speed=...`.
 name: separation
 description: >-
   Separation test at a 720 r/min speed difference: brake held, pack k1 pressed for
