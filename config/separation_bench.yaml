@@ -1,11 +1,12 @@
-# Separation-study bench with plate-stack dynamics (PHYSICS 1.1, 2.7-2.10, 3.2): 45 kW
-# variable drive motor -> input shaft -> one wet pack k1 whose 7 steel + 6 friction plates,
-# piston and return spring are resolved axially (ADAMS-IMPACT contacts, oil film with
-# squeeze and lift, drag of the open gaps) -> output shaft -> CZ-500 magnetic powder brake.
-# The steel plate next to the most loaded interface has a 2-D (r, z) temperature field;
-# the IR sensor reads its outer-radius tab.  Piston load 1.0 MPa in the tests.
-# ROS params-file format; SI units, temperatures in °C.  [ASSUMED]: from no source.
-# Study grid: README "Separation study bench".
+# Separation-study bench (PHYSICS 1.1, 2.7-2.10, 3.2): 45 kW variable drive motor ->
+# flexible coupling (torsional spring-damper) -> input shaft -> one wet pack k1 whose 7 steel
+# + 6 friction plates, piston and return spring are resolved axially (ADAMS-IMPACT contacts,
+# oil film with squeeze and lift, drag of the open gaps) -> output shaft -> CZ-500 magnetic
+# powder brake.  The steel plate next to the most loaded interface has a 2-D (r, z)
+# temperature field; the IR sensor reads its outer-radius tab.  Piston load 1.0 MPa in the
+# tests; program config/programs/separation.yaml; study grid: README "Separation study bench".
+# ROS params-file format; SI units, temperatures in °C.  Values marked [ASSUMED] come from
+# no source (PHYSICS 3.5 defaults).
 /**:
   ros__parameters:
     packs: [k1]
@@ -37,10 +38,16 @@
     physics_step: 1.0e-4
     # The driveline network (README "The bench as a driveline network").
     motor: {type: inertia, J: 0.35, w0: 0.0}          # kg·m²; [ASSUMED] 45 kW motor rotor
-    input_shaft: {type: inertia, J: 0.05, torque: input_coupling}   # [ASSUMED] couplings, shaft, drum
+    input_shaft: {type: inertia, J: 0.05, w0: 0.0, torque: input_coupling}  # [ASSUMED] shaft, drum
     output_shaft: {type: inertia, J: 0.05, w0: 0.0, torque: output_coupling}  # [ASSUMED] hub, shaft, sensor
     brake: {type: inertia, J: 0.25}                   # kg·m²; [ASSUMED] CZ-500 rotor
-    input_coupling: {type: rigid, a: motor, b: input_shaft}
+    input_coupling:                # flexible coupling between motor and input shaft
+      type: spring
+      a: motor
+      b: input_shaft
+      c: 2.0e+4                    # N·m/rad; [ASSUMED] dynamic torsional stiffness of an elastomer
+                                   #   jaw coupling for ~600 N·m (coupled mode ~108 Hz)
+      d: 5.0                       # N·m·s/rad; [ASSUMED] damping ratio ~0.08 of that mode
     output_coupling: {type: rigid, a: output_shaft, b: brake}
     drive: {type: torque, at: motor, input: motor_torque}
     k1:
