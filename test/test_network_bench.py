@@ -135,7 +135,10 @@ def test_separation_bench_coupling_carries_the_pack_torque_through_its_twist(tmp
     twist = joint(td, "motor", "position")[i] - joint(td, "input_shaft", "position")[i]
     rate = joint(td, "motor", "velocity")[i] - joint(td, "input_shaft", "velocity")[i]
     assert shaft == pytest.approx(coupling.params["c"] * twist + coupling.params["d"] * rate, rel=1e-9)
-    assert shaft == pytest.approx(k1[i], rel=0.05)      # the drive side passes the pack torque on
+    # the drive side passes the pack torque on once it is quasi-static (the stacked pack's
+    # torque has a 1 ms contact-impact spike at its peak, faster than the coupling's mode)
+    j = int(np.searchsorted(td.t, 1.99))                # end of the press, still slipping
+    assert joint(td, "input_shaft", "effort")[j] == pytest.approx(k1[j], rel=0.05)
     assert k1[i] == pytest.approx(result.packs["k1"].peak_torque, rel=1e-12)
 
 
