@@ -124,7 +124,7 @@ def test_watchdog_trips_only_when_an_active_controller_goes_silent(scenario: str
 
 
 @pytest.mark.parametrize(("node", "overrides", "commands", "reason"), [
-    ("clutch_plant", {"interlock_temperature": 65.0},
+    ("clutch_plant", {"interlock_temperature": 62.0},   # as test_bench_run: peak ~64-65 °C
      {"valve/k1/command": 1.0, "brake/current_command": 0.14},
      "plate over-temperature: pack k1 at "),
     ("clutch_plant", {"interlock_speed": 200.0}, {}, "over-speed: input shaft at "),
