@@ -14,6 +14,10 @@
    until its peak friction torque is within 0.5 % of ours.  Printed as a ratio.
 
 Run: .venv/bin/python benchmarks/run_speed.py
+
+Also: RTF of config/programs/separation.yaml on config/separation_bench.yaml (plate
+stack, oil film, temperature field; truth/plates at 1 kHz and the field at 10 Hz in the
+bag).  Goal (issue 10): RTF >= 5 with the full bag.
 """
 from __future__ import annotations
 
@@ -73,9 +77,10 @@ def old_rtf(tree: Path, program: str) -> tuple[float, float]:
     return float(wall), float(cpu)
 
 
-def rtf(program: str, record: bool, overrides: list[str] | None = None) -> tuple[float, float, object]:
+def rtf(program: str, record: bool, overrides: list[str] | None = None,
+        config: Path = CONFIG) -> tuple[float, float, object]:
     """(wall RTF, best wall [s], result); the CPU-time RTF is in ``result.cpu_rtf``."""
-    cfg = load_bench_config(CONFIG, overrides or [])
+    cfg = load_bench_config(config, overrides or [])
     prog = load_program(ROOT / "config" / "programs" / program, cfg.packs)
     best, cpu, result = math.inf, math.inf, None
     for _ in range(3):
@@ -168,6 +173,12 @@ def main() -> None:
                   f"RTF {ow:.1f} (CPU-time RTF {oc:.1f})")
         r2, wall2, _ = rtf(program, record=False)
         print(f"{program:<16} network form, no bag:  RTF {r2:.1f}")
+    sep_cfg = ROOT / "config" / "separation_bench.yaml"
+    for record in (True, False):
+        r, wall, res = rtf("separation.yaml", record=record, config=sep_cfg)
+        print(f"separation.yaml on separation_bench.yaml {'with recording' if record else 'without bag'}: "
+              f"{res.duration:.3f} s simulated in {wall:.3f} s wall, RTF {r:.1f} (CPU-time RTF "
+              f"{res.cpu_rtf:.1f}; goal >= 5)" + (f", {res.messages} messages" if record else ""))
     _, wall_ours, ours = rtf("engage.yaml", record=False, overrides=AS_BEFORE)
     peak_ours = ours.packs["k1"].peak_torque
     rtol = 1e-3

@@ -1,8 +1,10 @@
-# Separation-study bench with its drive train (PHYSICS 1.1): 45 kW variable drive motor ->
-# flexible coupling (torsional spring-damper) -> input shaft -> one wet pack k1 (6 paper-based
-# friction plates, 7 steel plates, ratio 1) -> output shaft -> CZ-500 magnetic powder brake.
-# The same bench as single_clutch.yaml except the coupling, which single_clutch.yaml takes
-# as rigid.  Piston load 1.0 MPa in the tests; program config/programs/separation.yaml.
+# Separation-study bench (PHYSICS 1.1, 2.7-2.10, 3.2): 45 kW variable drive motor ->
+# flexible coupling (torsional spring-damper) -> input shaft -> one wet pack k1 whose 7 steel
+# + 6 friction plates, piston and return spring are resolved axially (ADAMS-IMPACT contacts,
+# oil film with squeeze and lift, drag of the open gaps) -> output shaft -> CZ-500 magnetic
+# powder brake.  The steel plate next to the most loaded interface has a 2-D (r, z)
+# temperature field; the IR sensor reads its outer-radius tab.  Piston load 1.0 MPa in the
+# tests; program config/programs/separation.yaml; study grid: README "Separation study bench".
 # ROS params-file format; SI units, temperatures in °C.  Values marked [ASSUMED] come from
 # no source (PHYSICS 3.5 defaults).
 /**:
@@ -22,13 +24,14 @@
                                    #     45 kW drive can slip at 720 r/min (597 N·m there)
       spring_stiffness: 5.0e+4     # N/m; [ASSUMED]
       spring_preload: 0.017        # m; [ASSUMED] kiss point at 0.4 MPa
-      stroke: 3.0e-3               # m; 6 friction pairs x 0.5 mm nominal gap (PHYSICS 3.2)
+      stroke: 6.0e-3               # m; 12 friction gaps x 0.5 mm nominal gap (PHYSICS 3.2)
       chamber_volume: 2.0e-5       # m³; [ASSUMED]
       bulk_modulus: 1.2e+9         # Pa
       leak_coefficient: 1.5e-12    # m³/(s·Pa); [ASSUMED]
-      valve_pressure_drop: 2.0e+5  # Pa; [ASSUMED]
-      drain_time_constant: 0.05    # s; gradual decline (separation study)
+      valve_pressure_drop: 5.0e+4  # Pa; [ASSUMED] large drain ports: the piston returns before the plates
+      drain_time_constant: 0.02    # s; [ASSUMED] gradual decline (separation study), faster than the plates
       valve_time_constant: 0.005   # s; [ASSUMED]
+      force_output: piston         # the plate stack resolves piston, spring and plates
 
 /**/clutch_plant:
   ros__parameters:
@@ -48,7 +51,7 @@
     output_coupling: {type: rigid, a: output_shaft, b: brake}
     drive: {type: torque, at: motor, input: motor_torque}
     k1:
-      type: wet_pack               # clamp force from solenoid_valve k1
+      type: stacked_wet_pack       # piston force p*A from solenoid_valve k1; torque follows the stack
       a: input_shaft
       b: output_shaft
       ratio: 1.0
@@ -61,18 +64,31 @@
       stribeck_velocity: 10.0      # rad/s
       stribeck_exponent: 1.0
       peak: 1.0
-      drag_coefficient: 0.05       # N·m·s/rad; [ASSUMED] MOTUL oil shear, open pack
-      thermal:
+      drag_coefficient: 0.0        # the stack's film drag pi*eta*dw*(ro^4-ri^4)/(2*delta) replaces it
+      stack:
         steel_plates: 7
         friction_plates: 6
         steel_plate_mass: 0.680    # kg (Table 1)
         friction_plate_mass: 0.292 # kg (Table 1)
-        steel_specific_heat: 450.0
-        friction_specific_heat: 1500.0   # [ASSUMED]
-        steel_conductivity: 50.0
-        steel_density: 7850.0
-        friction_conductivity: 0.9
-        friction_density: 2500.0
+        piston_mass: 0.5           # kg; [ASSUMED]
+        piston_area: 2.5e-3        # m²; same as solenoid_valve k1
+        spring_stiffness: 5.0e+4   # N/m; same as solenoid_valve k1
+        spring_preload: 0.017      # m; same as solenoid_valve k1
+        nominal_gap: 0.5e-3        # m; delta_0 of the ADAMS runs
+        contact_stiffness: 3.981e+11   # N/m^2.2 = 1.0e5 N/mm^2.2 (ADAMS, x 1000^2.2)
+        contact_exponent: 2.2
+        contact_damping: 2.0e+4    # N·s/m = 20 N·s/mm
+        contact_penetration: 1.0e-4    # m = 0.1 mm
+        plate_stiffness: 1.0e+3    # N/m; [ASSUMED] restoring stiffness of each plate
+        damping_ratio: 1.0         # study: 0.729-2.297
+        viscosity: 0.07            # Pa·s; study: 0.05-0.09
+        lift_coefficient: 4.0      # [ASSUMED; calibrated to the viscosity trend]
+        squeeze_factor: 0.01       # [ASSUMED] groove relief of the squeeze film
+        substeps: 2
+      field:
+        radial_cells: 24
+        axial_cells: 6
+        contact_conductance: 5.0e+7    # W/(m²·K) (Table 2)
         oil_heat_transfer: 1000.0  # W/(m²·K); [ASSUMED] 500-2000
         oil_temperature: 20.0      # °C ambient of the FE runs
         initial_temperature: 20.0
