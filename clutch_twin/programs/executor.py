@@ -31,8 +31,8 @@ Semantics
   ``speed_input - ratios[k] * speed_output``.
 * Abort (a limit, a timeout, or :meth:`ProgramExecutor.abort`, e.g. on
   estop) puts the commands in the safe state of :func:`safe_commands`: every
-  valve 0, motor speed 0, motor torque limit unchanged, brake current kept
-  at its value at that instant (the brake keeps holding the load).
+  valve 0, every dry-clutch actuator 0 (released), motor speed 0, motor
+  torque limit unchanged, brake current kept at its value at that instant (the brake keeps holding the load).
 * When the last step ends the program is done and the commands hold the
   values they had at that instant (ramps still in progress freeze; end a
   program with a wait if a ramp must finish).
@@ -43,7 +43,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Mapping, Sequence
 
-from clutch_twin.programs.schema import Condition, Program, ProgramError, Ramp, Setpoint, Step
+from clutch_twin.programs.profiles import exponential_profile
+from clutch_twin.programs.schema import Condition, Profile, Program, ProgramError, Ramp, Setpoint, Step
 
 __all__ = [
     "Commands", "Measurements", "ProgramStatus", "ProgramExecutor", "safe_commands",
@@ -64,22 +65,26 @@ class Commands:
 
     ``valve`` per pack [-] (0 drained .. 1 full line pressure),
     ``motor_speed`` [rad/s], ``motor_torque_limit`` [N·m] (``None``: never
-    set), ``brake_current`` [A].
+    set), ``brake_current`` [A], ``actuator`` per dry clutch [-] (0 released
+    .. 1 engaged; only clutches the program or the initial commands name).
     """
 
     valve: dict[str, float]
     motor_speed: float = 0.0
     motor_torque_limit: float | None = None
     brake_current: float = 0.0
+    actuator: dict[str, float] = field(default_factory=dict)
 
     def copy(self) -> Commands:
-        return Commands(dict(self.valve), self.motor_speed, self.motor_torque_limit, self.brake_current)
+        return Commands(dict(self.valve), self.motor_speed, self.motor_torque_limit, self.brake_current,
+                        dict(self.actuator))
 
 
 def safe_commands(commands: Commands) -> Commands:
-    """The safe state: every valve 0, motor speed 0, torque limit and brake current kept."""
+    """The safe state: every valve 0, every actuator released (0), motor speed 0, torque limit
+    and brake current kept."""
     return Commands({k: 0.0 for k in commands.valve}, 0.0, commands.motor_torque_limit,
-                    commands.brake_current)
+                    commands.brake_current, {k: 0.0 for k in commands.actuator})
 
 
 @dataclass
@@ -124,17 +129,24 @@ class _Channel:
     target: float
     t0: float = 0.0
     duration: float = 0.0
+    tau: float = 0.0        # > 0: exponential profile with this time constant [s] instead of linear
 
     def value(self, t: float) -> float:
         if self.duration <= 0.0 or t >= self.t0 + self.duration:
             return self.target
         if t <= self.t0:
             return self.start
+        if self.tau > 0.0:
+            return exponential_profile(t - self.t0, self.start, self.target, self.duration, self.tau)
         return self.start + (self.target - self.start) * (t - self.t0) / self.duration
 
     def set(self, setpoint: Setpoint, t: float) -> None:
         start = self.value(t)
-        if isinstance(setpoint, Ramp):
+        self.tau = 0.0
+        if isinstance(setpoint, Profile):
+            self.start, self.target, self.t0, self.duration = start, setpoint.to, t, setpoint.closure
+            self.tau = setpoint.tau
+        elif isinstance(setpoint, Ramp):
             self.start, self.target, self.t0, self.duration = start, setpoint.ramp_to, t, setpoint.duration
         else:
             self.start, self.target, self.t0, self.duration = float(setpoint), float(setpoint), t, 0.0
@@ -142,6 +154,7 @@ class _Channel:
     def hold(self, value: float) -> None:
         self.start = self.target = value
         self.duration = 0.0
+        self.tau = 0.0
 
 
 class ProgramExecutor:
@@ -174,6 +187,12 @@ class ProgramExecutor:
         if extra:
             raise ProgramError(src, "<initial>", f"valve command for unknown pack(s) {', '.join(extra)}")
         self._valve = {k: _Channel(init.valve.get(k, 0.0), init.valve.get(k, 0.0)) for k in self.packs}
+        extra = sorted(set(init.actuator) - set(self.packs))
+        if extra:
+            raise ProgramError(src, "<initial>", f"actuator command for unknown clutch(es) {', '.join(extra)}")
+        actuated = sorted(set(init.actuator).union(*(s.set.actuator for s in program.steps)))
+        self._actuator = {k: _Channel(init.actuator.get(k, 0.0), init.actuator.get(k, 0.0))
+                          for k in actuated}
         self._motor = _Channel(init.motor_speed, init.motor_speed)
         self._brake = _Channel(init.brake_current, init.brake_current)
         self._torque_limit = init.motor_torque_limit
@@ -248,6 +267,8 @@ class ProgramExecutor:
         self._commands = safe_commands(now)
         for ch in self._valve.values():
             ch.hold(0.0)
+        for ch in self._actuator.values():
+            ch.hold(0.0)
         self._motor.hold(0.0)
         self._brake.hold(self._commands.brake_current)
         self._set_status(ABORTED, reason, t)
@@ -256,7 +277,8 @@ class ProgramExecutor:
 
     def _evaluate(self, t: float) -> Commands:
         return Commands({k: ch.value(t) for k, ch in self._valve.items()},
-                        self._motor.value(t), self._torque_limit, self._brake.value(t))
+                        self._motor.value(t), self._torque_limit, self._brake.value(t),
+                        {k: ch.value(t) for k, ch in self._actuator.items()})
 
     def _set_status(self, state: str, reason: str, t: float) -> None:
         self._state = state
@@ -273,6 +295,8 @@ class ProgramExecutor:
         s = step.set
         for k, sp in s.valve.items():
             self._valve[k].set(sp, t)
+        for k, sp in s.actuator.items():
+            self._actuator[k].set(sp, t)
         if s.motor_speed is not None:
             self._motor.set(s.motor_speed, t)
         if s.brake_current is not None:
@@ -288,6 +312,8 @@ class ProgramExecutor:
         final = self._evaluate(t)
         for k, ch in self._valve.items():
             ch.hold(final.valve[k])
+        for k, ch in self._actuator.items():
+            ch.hold(final.actuator[k])
         self._motor.hold(final.motor_speed)
         self._brake.hold(final.brake_current)
         self._commands = final
@@ -360,7 +386,8 @@ class ProgramExecutor:
             t = m.t
             for k in self.packs:
                 s = self.slip(k, m)
-                if self._commands.valve[k] > 0.0 and abs(s) > lim.lock_threshold:
+                commanded = self._commands.valve[k] > 0.0 or self._commands.actuator.get(k, 0.0) > 0.0
+                if commanded and abs(s) > lim.lock_threshold:
                     since = self._slip_since[k]
                     if since is None:
                         self._slip_since[k] = t

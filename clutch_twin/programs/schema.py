@@ -16,6 +16,8 @@ A program is a named sequence of steps run by
           motor_torque_limit: 2000  # N·m
           brake_current: 0.14     # A, or {ramp_to: v, duration: s}
           valve: {k1: 0}          # per pack, 0 (drained) .. 1, or a ramp
+          actuator: {c1: 0}       # dry clutch release actuator, 0 (released) .. 1 (engaged),
+                                  # a ramp, or {profile: exponential, closure: s, tau: s, to: 1}
         wait: {time: 3.0}         # s
       - name: engage
         set: {valve: {k1: 1}}
@@ -32,6 +34,10 @@ value [Pa]}``; ``temperature_below``/``temperature_above`` ``{pack, value
 ``hold`` [s] asks the condition to stay true that long without interruption.
 A step without ``wait`` advances at once.
 
+A ``profile`` (:mod:`clutch_twin.programs.profiles`) runs, like a ramp, from
+the value in force at step start to ``to`` (default 1) over ``closure`` [s]
+with time constant ``tau`` [s] (default ``closure/3``).
+
 Validation is strict: unknown keys, wrong types, negative times, valve values
 outside [0, 1], unknown packs and empty programs raise :class:`ProgramError`
 with the key path, e.g. ``steps[2].wait.until.slip_below.pack``.
@@ -46,10 +52,11 @@ from pathlib import Path
 from typing import Any, Sequence, Union
 
 from clutch_twin.config import LocatedError, read_yaml_file
+from clutch_twin.programs.profiles import PROFILES
 
 __all__ = [
     "ProgramError", "Program", "Limits", "Step", "StepCommands", "Ramp", "Wait",
-    "Condition", "CONDITIONS", "load_program", "parse_program",
+    "Condition", "CONDITIONS", "load_program", "parse_program", "Profile",
 ]
 
 _PACK_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
@@ -71,7 +78,18 @@ class Ramp:
     duration: float
 
 
-Setpoint = Union[float, Ramp]
+@dataclass(frozen=True)
+class Profile:
+    """Shaped transition (``kind`` in :data:`~clutch_twin.programs.profiles.PROFILES`) from the
+    value in force at step start to ``to`` over ``closure`` [s], time constant ``tau`` [s]."""
+
+    kind: str
+    closure: float
+    tau: float
+    to: float = 1.0
+
+
+Setpoint = Union[float, Ramp, Profile]
 
 
 @dataclass(frozen=True)
@@ -79,13 +97,15 @@ class StepCommands:
     """Commands a step applies at its start; ``None`` (or an absent pack) keeps the value in force.
 
     ``valve`` per pack [-] (0..1), ``motor_speed`` [rad/s],
-    ``motor_torque_limit`` [N·m], ``brake_current`` [A].
+    ``motor_torque_limit`` [N·m], ``brake_current`` [A], ``actuator`` per
+    dry clutch [-] (0 released .. 1 engaged).
     """
 
     valve: dict[str, Setpoint] = field(default_factory=dict)
     motor_speed: Setpoint | None = None
     motor_torque_limit: float | None = None
     brake_current: Setpoint | None = None
+    actuator: dict[str, Setpoint] = field(default_factory=dict)
 
 
 # condition name -> (quantity, above, subject key, unit)
@@ -191,6 +211,7 @@ class Program:
         used: set[str] = set()
         for step in self.steps:
             used.update(step.set.valve)
+            used.update(step.set.actuator)
             until = step.wait.until if step.wait else None
             if until is not None and CONDITIONS[until.kind][2] == "pack":
                 used.add(until.subject)
@@ -313,7 +334,8 @@ class _Parser:
         return self.number(value, key, unit, lo=lo, hi=hi)
 
     def commands(self, data: Any, key: str) -> StepCommands:
-        d = self.mapping(data, key, ("valve", "motor_speed", "motor_torque_limit", "brake_current"))
+        d = self.mapping(data, key, ("valve", "motor_speed", "motor_torque_limit", "brake_current",
+                                     "actuator"))
         valve: dict[str, Setpoint] = {}
         if "valve" in d:
             vkey = self.join(key, "valve")
@@ -331,7 +353,30 @@ class _Parser:
                         if "motor_torque_limit" in d else None)
         brake = (self.setpoint(d["brake_current"], self.join(key, "brake_current"), "A", lo=0.0)
                  if "brake_current" in d else None)
-        return StepCommands(valve, motor_speed, torque_limit, brake)
+        actuator: dict[str, Setpoint] = {}
+        if "actuator" in d:
+            akey = self.join(key, "actuator")
+            a = d["actuator"]
+            if not isinstance(a, dict):
+                raise self.error(akey, f"expected a mapping of clutch: command, got {_show(a)}")
+            for clutch, value in a.items():
+                ckey = self.join(akey, str(clutch))
+                self.pack(clutch, ckey)
+                if isinstance(value, dict) and "profile" in value:
+                    actuator[clutch] = self.profile(value, ckey)
+                else:
+                    actuator[clutch] = self.setpoint(value, ckey, "-", lo=0.0, hi=1.0)
+        return StepCommands(valve, motor_speed, torque_limit, brake, actuator)
+
+    def profile(self, value: dict[str, Any], key: str) -> Profile:
+        d = self.mapping(value, key, ("profile", "closure", "tau", "to"),
+                         required=("profile", "closure"))
+        kind = self.string(d["profile"], self.join(key, "profile"), choices=PROFILES)
+        closure = self.time(d["closure"], self.join(key, "closure"), positive=True)
+        tau = (self.time(d["tau"], self.join(key, "tau"), positive=True) if "tau" in d
+               else closure / 3.0)
+        to = self.number(d.get("to", 1.0), self.join(key, "to"), "-", lo=0.0, hi=1.0)
+        return Profile(kind, closure, tau, to)
 
     def wait(self, data: Any, key: str) -> Wait:
         d = self.mapping(data, key, ("time", "until", "timeout", "on_timeout"))
