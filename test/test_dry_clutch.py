@@ -105,6 +105,7 @@ def test_disc_law_reads_the_table_at_the_sliding_speed_of_r_eff() -> None:
     w_rel = 120.0                                   # rad/s
     assert law.mu(w_rel) == pytest.approx(p.table()(w_rel * p.r_eff, 2500.0))
     assert law.mu(-w_rel) == law.mu(w_rel)
+    assert law.mu(0.0) == p.mu_static == law.mu0        # sticking coefficient (capacity)
 
 
 def test_disc_params_reject_inverted_radii() -> None:

@@ -179,9 +179,11 @@ class DryDiscParams:
 class DryDiscFriction(FrictionLaw):
     """The disc's coefficient as a slip-speed law for the driveline's friction element.
 
-    ``mu(w_rel)`` [-] is ``mu_k(|w_rel| * r_eff, clamp_load)``; ``clamp_load`` [N]
-    is set by the owner between steps.  ``mu_static`` [-] is the coefficient
-    after lock-up.
+    ``mu(w_rel)`` [-] is ``mu_k(|w_rel| * r_eff, clamp_load)`` for ``w_rel != 0``;
+    ``clamp_load`` [N] is set by the owner between steps.  As the
+    :class:`FrictionLaw` contract says, ``mu(0)`` is the sticking coefficient:
+    here ``mu_static`` (the coefficient after lock-up), a jump, not a smoothed
+    transition.
     """
 
     def __init__(self, params: DryDiscParams) -> None:
@@ -193,6 +195,8 @@ class DryDiscFriction(FrictionLaw):
         self.clamp_load = 0.0
 
     def mu(self, w_rel: float) -> float:
+        if w_rel == 0.0:
+            return self.mu_static
         return self.table(abs(w_rel) * self.r_eff, self.clamp_load)
 
     def sliding_torque(self, w_rel: float, clamp_load: float) -> float:
