@@ -31,13 +31,12 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from clutch_twin.bag import messages as MSG  # noqa: E402
-from clutch_twin.bag.writer import BagWriter, default_typestore  # noqa: E402
+from clutch_twin.bag.wrench import WRENCH_STAMPED_TYPE, encode_wrench_stamped  # noqa: E402
+from clutch_twin.bag.writer import BagWriter  # noqa: E402
 from clutch_twin.programs.profiles import exponential_profile  # noqa: E402
 
 
 def synthetic_bag(path: Path) -> None:
-    ts = default_typestore()
-    T = ts.types
     dt, t_kiss, t_lock = 1e-3, 0.2, 1.3
     t = np.arange(0.0, 1.8, dt)
     w = np.array([exponential_profile(x - t_kiss, 70.0, 4200.0, 1.2, 0.4) if x >= t_kiss else 0.0
@@ -45,15 +44,11 @@ def synthetic_bag(path: Path) -> None:
     slip = np.clip(2000 * math.pi / 30 * (1 - (t - t_kiss) / (t_lock - t_kiss)), 0.0, 209.44)
     torque = 2 * 0.45 * w * 0.0936
     with BagWriter(path) as bag:
-        hc = bag.add_topic("/bench/sensors/clamp_load/c1", "geometry_msgs/msg/WrenchStamped")
+        hc = bag.add_topic("/bench/sensors/clamp_load/c1", WRENCH_STAMPED_TYPE)
         hj = bag.add_topic("/bench/truth/joint_states", "sensor_msgs/msg/JointState")
         for ti, wi, si, qi in zip(t, w, slip, torque):
             ns = int(round(ti * 1e9))
-            msg = T["geometry_msgs/msg/WrenchStamped"](
-                T["std_msgs/msg/Header"](T["builtin_interfaces/msg/Time"](ns // 10 ** 9, ns % 10 ** 9), "c1"),
-                T["geometry_msgs/msg/Wrench"](T["geometry_msgs/msg/Vector3"](0.0, 0.0, float(wi)),
-                                              T["geometry_msgs/msg/Vector3"](0.0, 0.0, 0.0)))
-            bag.write(hc, ns, bytes(ts.serialize_cdr(msg, "geometry_msgs/msg/WrenchStamped")))
+            bag.write(hc, ns, encode_wrench_stamped(ns, (0.0, 0.0, float(wi)), frame_id="c1"))
             bag.write(hj, ns, MSG.encode_joint_state(ns, ["c1"], [0.0], [si], [qi]))
 
 

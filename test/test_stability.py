@@ -11,7 +11,8 @@ import pytest
 from clutch_twin.analysis import six_dof as S
 from clutch_twin.analysis import stability as ST
 from clutch_twin.bag import messages as MSG
-from clutch_twin.bag.writer import BagWriter, default_typestore
+from clutch_twin.bag.wrench import WRENCH_STAMPED_TYPE, encode_wrench_stamped
+from clutch_twin.bag.writer import BagWriter
 from clutch_twin.cli import main
 from clutch_twin.programs.profiles import exponential_profile
 
@@ -219,21 +220,13 @@ def test_no_engagement_is_reported() -> None:
 # ----------------------------------------------------------------------------- CLI on a bag
 
 def write_bag(path: Path, sig: ST.Signals, clutch: str = "c1") -> None:
-    ts = default_typestore()
-    Wrench = ts.types["geometry_msgs/msg/WrenchStamped"]
-    Header = ts.types["std_msgs/msg/Header"]
-    Time = ts.types["builtin_interfaces/msg/Time"]
-    Vec = ts.types["geometry_msgs/msg/Vector3"]
-    W = ts.types["geometry_msgs/msg/Wrench"]
     with BagWriter(path) as bag:
-        h_c = bag.add_topic(f"/bench/sensors/clamp_load/{clutch}", "geometry_msgs/msg/WrenchStamped")
+        h_c = bag.add_topic(f"/bench/sensors/clamp_load/{clutch}", WRENCH_STAMPED_TYPE)
         h_j = bag.add_topic("/bench/truth/joint_states", "sensor_msgs/msg/JointState")
         names = ["engine", "disc", clutch]
         for t, w, s, q in zip(sig.t, sig.load, sig.slip, sig.torque):
             ns = int(round(t * 1e9))
-            msg = Wrench(Header(Time(ns // 10 ** 9, ns % 10 ** 9), clutch),
-                         W(Vec(0.0, 0.0, float(w)), Vec(0.0, 0.0, 0.0)))
-            bag.write(h_c, ns, bytes(ts.serialize_cdr(msg, "geometry_msgs/msg/WrenchStamped")))
+            bag.write(h_c, ns, encode_wrench_stamped(ns, (0.0, 0.0, float(w)), frame_id=clutch))
             bag.write(h_j, ns, MSG.encode_joint_state(ns, names, [0.0] * 3, [200.0, 200.0 - s, s],
                                                       [0.0, 0.0, q]))
 
