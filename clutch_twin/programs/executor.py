@@ -32,7 +32,8 @@ Semantics
 * Abort (a limit, a timeout, or :meth:`ProgramExecutor.abort`, e.g. on
   estop) puts the commands in the safe state of :func:`safe_commands`: every
   valve 0, every dry-clutch actuator 0 (released), motor speed 0, motor
-  torque limit unchanged, brake current kept at its value at that instant (the brake keeps holding the load).
+  torque limit unchanged, brake current kept at its value at that instant
+  (the brake keeps holding the load).
 * When the last step ends the program is done and the commands hold the
   values they had at that instant (ramps still in progress freeze; end a
   program with a wait if a ramp must finish).
@@ -189,7 +190,8 @@ class ProgramExecutor:
         self._valve = {k: _Channel(init.valve.get(k, 0.0), init.valve.get(k, 0.0)) for k in self.packs}
         extra = sorted(set(init.actuator) - set(self.packs))
         if extra:
-            raise ProgramError(src, "<initial>", f"actuator command for unknown clutch(es) {', '.join(extra)}")
+            raise ProgramError(src, "<initial>",
+                               f"actuator command for unknown clutch(es) {', '.join(extra)}")
         actuated = sorted(set(init.actuator).union(*(s.set.actuator for s in program.steps)))
         self._actuator = {k: _Channel(init.actuator.get(k, 0.0), init.actuator.get(k, 0.0))
                           for k in actuated}
