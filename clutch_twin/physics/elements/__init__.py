@@ -7,6 +7,6 @@ from __future__ import annotations
 
 from .base import ElementError, FrictionElement
 from .registry import FRICTION_TYPES, register
-from . import brake, msl, wet_pack  # noqa: F401,E402 - registers the types
+from . import brake, dry_disc, msl, road_load, wet_pack  # noqa: F401,E402 - registers the types
 
 __all__ = ["ElementError", "FrictionElement", "FRICTION_TYPES", "register"]
