@@ -108,6 +108,14 @@ def test_disc_law_reads_the_table_at_the_sliding_speed_of_r_eff() -> None:
     assert law.mu(0.0) == p.mu_static == law.mu0        # sticking coefficient (capacity)
 
 
+def test_flat_table_is_split_row_major_and_checked() -> None:
+    p = DryDiscParams(mu_speeds=[0.0, 10.0], mu_loads=[1000.0, 3000.0], mu_table=[0.4, 0.44, 0.34, 0.38])
+    assert p.table()(10.0, 3000.0) == pytest.approx(0.38)
+    with pytest.raises(ParamError, match="mu_table: friction table mu_table has 3 values, need 2 speeds x 2"):
+        check_bounds(DryDiscParams(mu_speeds=[0.0, 10.0], mu_loads=[1000.0, 3000.0],
+                                   mu_table=[0.4, 0.44, 0.34]))
+
+
 def test_disc_params_reject_inverted_radii() -> None:
     with pytest.raises(ParamError, match="r_outer"):
         check_bounds(DryDiscParams(r_outer=0.07))

@@ -20,6 +20,7 @@ JOINT_STATE_TYPE = "sensor_msgs/msg/JointState"
 FLUID_PRESSURE_TYPE = "sensor_msgs/msg/FluidPressure"
 TEMPERATURE_TYPE = "sensor_msgs/msg/Temperature"
 CLOCK_TYPE = "rosgraph_msgs/msg/Clock"
+WRENCH_STAMPED_TYPE = "geometry_msgs/msg/WrenchStamped"
 STATUS_TYPE = "diagnostic_msgs/msg/DiagnosticStatus"
 """Type of ``controller/status``.
 
@@ -106,19 +107,29 @@ def truth_joint_names(packs: Sequence[str]) -> list[str]:
     return [*FIXED_JOINTS, *check_packs(packs)]
 
 
-def bench_topics(packs: Sequence[str]) -> list[TopicSpec]:
-    """Every bench topic of DESIGN §3, in table order, ``<k>`` expanded per pack."""
-    names = check_packs(packs)
+def bench_topics(packs: Sequence[str], actuated: Sequence[str] = ()) -> list[TopicSpec]:
+    """Every bench topic of DESIGN §3, in table order, ``<k>`` expanded per pack.
+
+    ``actuated``: dry clutches (in ``packs``) set by a release actuator: they have
+    ``actuator/<k>/command`` and ``sensors/clamp_load/<k>`` instead of the valve,
+    pressure and temperature topics of a wet pack.
+    """
+    all_names = check_packs(packs)
+    dry = [k for k in all_names if k in set(actuated)]
+    names = [k for k in all_names if k not in set(actuated)]
 
     def per_pack(pattern: str, msgtype: str, rate: float | None, direction: str,
-                 text: str) -> list[TopicSpec]:
+                 text: str, which: Sequence[str] | None = None) -> list[TopicSpec]:
         return [TopicSpec(pattern.format(k=k), msgtype, rate, direction, text.format(k=k))
-                for k in names]
+                for k in (names if which is None else which)]
 
-    joints = ", ".join(truth_joint_names(names))
+    joints = ", ".join(truth_joint_names(all_names))
     return [
         *per_pack("valve/{k}/command", FLOAT64_TYPE, None, "command",
                   "valve command of pack {k}, 0 = drained ... 1 = full line pressure [-]"),
+        *per_pack("actuator/{k}/command", FLOAT64_TYPE, None, "command",
+                  "release actuator of dry clutch {k}, 0 = released (open) ... 1 = fully engaged [-]",
+                  dry),
         TopicSpec("motor/speed_command", FLOAT64_TYPE, None, "command",
                   "drive speed set-point [rad/s]"),
         TopicSpec("motor/torque_limit", FLOAT64_TYPE, None, "command",
@@ -135,6 +146,8 @@ def bench_topics(packs: Sequence[str]) -> list[TopicSpec]:
                   "measured piston pressure of pack {k} [Pa]"),
         *per_pack("sensors/temperature/{k}", TEMPERATURE_TYPE, 10.0, "sensor",
                   "measured steel-plate temperature of pack {k} (IR sensor) [degC]"),
+        *per_pack("sensors/clamp_load/{k}", WRENCH_STAMPED_TYPE, 1000.0, "sensor",
+                  "measured clamp load of dry clutch {k}: force.z [N]", dry),
         TopicSpec("truth/joint_states", JOINT_STATE_TYPE, 1000.0, "truth",
                   f"ground truth of every rotating part ({joints}); a pack joint's velocity "
                   "is its slip speed [rad/s] and effort its friction torque [N m]"),

@@ -12,18 +12,24 @@ Sections (DESIGN §4 node names) and their keys:
 * ``drive_motor`` -> DriveMotorParams; ``powder_brake`` -> PowderBrakeParams
 * ``torque_speed_sensor``, ``pressure_sensor``, ``temperature_sensor`` -> sensor params
 * ``controller`` -> :class:`ControllerParams`
+* ``clutch_actuator`` (dry clutches): ``<k>.*`` -> ClutchActuatorParams,
+  ``<k>.clamp_load.*`` -> ClampLoadParams; a pack listed here is set by its
+  release actuator instead of a solenoid valve; ``clamp_load_sensor`` -> its sensor
 
 The same file is what the ROS nodes take with ``--ros-args --params-file``.
 """
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 from ..config import ConfigError, ParamsFile, apply_overrides, build, load_params_file, pack_names
+from ..physics.actuator import ClutchActuatorParams
 from ..physics.brake import PowderBrakeParams
+from ..physics.clamp_load import ClampLoadParams
+from ..physics.clamp_sensor import ClampLoadSensorParams
 from ..physics.drivetrain import LegacyPlantParams, PlantParams, legacy_network
 from ..physics.network import NetworkError, NetworkSpec
 from ..physics.hydraulics import HydraulicParams
@@ -78,6 +84,14 @@ class BenchConfig:
     temperature_sensor: TemperatureSensorParams
     controller: ControllerParams
     network: NetworkSpec | None = None
+    actuators: dict[str, ClutchActuatorParams] = field(default_factory=dict)   # dry clutches
+    clamp: dict[str, ClampLoadParams] = field(default_factory=dict)
+    clamp_load_sensor: ClampLoadSensorParams = field(default_factory=ClampLoadSensorParams)
+
+    @property
+    def valve_packs(self) -> list[str]:
+        """Packs fed by a solenoid valve (every pack without a release actuator)."""
+        return [k for k in self.packs if k not in self.actuators]
 
     @property
     def ratios(self) -> dict[str, float]:
@@ -108,18 +122,38 @@ def bench_config(pf: ParamsFile) -> BenchConfig:
     path = pf.path
     packs = pack_names(pf)
     common = build(CommonParams, pf.common, file=path, prefix="/**")
+    act_per, act_top = _per_pack(pf, "clutch_actuator", packs)
+    if act_top:
+        key = next(iter(act_top))
+        raise ConfigError(path, f"clutch_actuator.{key}", "expected <clutch>.<parameter> "
+                          f"(packs: {', '.join(packs)})")
+    actuated = [k for k in packs if act_per[k]]
+    actuators, clamp = {}, {}
+    for k in actuated:
+        own_k = {key: v for key, v in act_per[k].items() if not key.startswith("clamp_load.")}
+        cl = {key[len("clamp_load."):]: v for key, v in act_per[k].items() if key.startswith("clamp_load.")}
+        actuators[k] = build(ClutchActuatorParams, own_k, file=path, prefix=f"clutch_actuator.{k}")
+        clamp[k] = build(ClampLoadParams, cl, file=path, prefix=f"clutch_actuator.{k}.clamp_load")
     per, top = _per_pack(pf, "solenoid_valve", packs)
     if top:
         key = next(iter(top))
         raise ConfigError(path, f"solenoid_valve.{key}", "expected <pack>.<parameter> "
                           f"(packs: {', '.join(packs)})")
-    hydraulics = {k: build(HydraulicParams, per[k], file=path, prefix=f"solenoid_valve.{k}") for k in packs}
+    for k in actuated:
+        if per[k]:
+            raise ConfigError(path, f"solenoid_valve.{k}", f"{k} is set by clutch_actuator.{k}, "
+                              "not by a solenoid valve")
+    hydraulics = {k: build(HydraulicParams, per[k], file=path, prefix=f"solenoid_valve.{k}")
+                  for k in packs if k not in actuated}
     plant, network, pack, thermal = plant_config(pf.nodes.get("clutch_plant", {}), packs, file=path)
     try:
         plant.substeps(common.device_period)
     except ParamError as exc:
         raise ConfigError(path, "/**.device_period", exc.reason) from None
-    check_bindings(network, file=path, devices=BENCH_DEVICES, clamp=packs)
+    devices = dict(BENCH_DEVICES)
+    if actuated and "powder_brake" not in pf.nodes:
+        del devices["brake_torque"]          # a dry-clutch rig loads the shaft with its road load
+    check_bindings(network, file=path, devices=devices, clamp=packs)
     def section(node: str, cls: type) -> Any:
         return build(cls, pf.nodes.get(node, {}), file=path, prefix=node)
 
@@ -132,6 +166,8 @@ def bench_config(pf: ParamsFile) -> BenchConfig:
         pressure_sensor=section("pressure_sensor", PressureSensorParams),
         temperature_sensor=section("temperature_sensor", TemperatureSensorParams),
         controller=section("controller", ControllerParams),
+        actuators=actuators, clamp=clamp,
+        clamp_load_sensor=section("clamp_load_sensor", ClampLoadSensorParams),
     )
     ts = cfg.torque_speed_sensor
     for key, at in (("input_at", ts.input_at), ("output_at", ts.output_at)):
@@ -214,6 +250,8 @@ SCHEMA: dict[str, list[tuple[str, type]]] = {
     "pressure_sensor": [("", PressureSensorParams)],
     "temperature_sensor": [("", TemperatureSensorParams)],
     "controller": [("", ControllerParams)],
+    "clutch_actuator": [("<k>.", ClutchActuatorParams), ("<k>.clamp_load.", ClampLoadParams)],
+    "clamp_load_sensor": [("", ClampLoadSensorParams)],
 }
 
 

@@ -5,7 +5,7 @@ and hydraulic line per pack, the drive motor, the powder brake, the drivetrain
 plant (driveline + packs + plate temperatures) and the sensors.  ``step``
 advances all of them by one device period in the fixed order
 
-    valves -> motor -> brake -> plant (physics substeps) -> sensors
+    valves / release actuators -> motor -> brake -> plant (physics substeps) -> sensors
 
 using the commands in force, exactly as the DDS nodes do with the values they
 last received; the ROS nodes wrap the same models one per process.
@@ -15,7 +15,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Mapping
 
+from ..physics.actuator import ClutchActuator
 from ..physics.brake import PowderBrake
+from ..physics.clamp_sensor import clamp_load_sensor
 from ..physics.drivetrain import Drivetrain, Truth
 from ..physics.hydraulics import ClutchHydraulics
 from ..physics.motor import DriveMotor
@@ -33,6 +35,7 @@ class Readings:
     torque: dict[str, float] = field(default_factory=lambda: {"input": 0.0, "output": 0.0})
     pressure: dict[str, float] = field(default_factory=dict)
     temperature: dict[str, float] = field(default_factory=dict)
+    clamp_load: dict[str, float] = field(default_factory=dict)      # dry clutches, N
 
 
 class BenchDevices:
@@ -40,9 +43,13 @@ class BenchDevices:
 
     def __init__(self, cfg: BenchConfig, seed: int = 0) -> None:
         self.cfg = cfg
-        self.packs = list(cfg.packs)
+        self.packs = list(cfg.valve_packs)          # wet packs (valve, pressure, temperature)
         self.period = cfg.common.device_period
         self.valves = {k: ClutchHydraulics(cfg.hydraulics[k]) for k in self.packs}
+        self.actuators = {k: ClutchActuator(cfg.actuators[k], cfg.clamp[k]) for k in cfg.actuators}
+        self.clamp_sensors = {k: clamp_load_sensor(cfg.clamp_load_sensor, f"clamp_load/{k}", seed)
+                              for k in self.actuators}
+        self._has_brake = "brake_torque" in cfg.network.bindings()
         self.motor = DriveMotor(cfg.motor)
         self.brake = PowderBrake(cfg.brake)
         self.plant = Drivetrain(cfg.plant, cfg.network, self.period)
@@ -74,6 +81,8 @@ class BenchDevices:
         self.estopped = True
         for v in self.valves.values():
             v.drain_now()
+        for a in self.actuators.values():
+            a.estop()
         self.motor.estop()
         self.plant.estop_state()
 
@@ -89,10 +98,15 @@ class BenchDevices:
             if k in drive.pressure:
                 v.impose_pressure(drive.pressure[k](t_end))
             forces[k] = v.normal_force
-        w_in, w_out = self.plant.speeds()
+        for k, a in self.actuators.items():
+            forces[k] = a.step(dt, cmd.actuator.get(k, a.command))
+        if self._has_brake:
+            w_in, w_out = self.plant.speeds()
+        else:
+            w_in, w_out = self.plant.channel_speed("motor_torque"), 0.0
         speed_cmd = cmd.motor_speed if drive.motor_speed is None else drive.motor_speed(t_end)
         tm = self.motor.step(dt, w_in, speed_cmd, cmd.motor_torque_limit)
-        tb = self.brake.step(dt, cmd.brake_current, w_out)
+        tb = self.brake.step(dt, cmd.brake_current, w_out) if self._has_brake else 0.0
         if drive.brake_torque is not None:
             tb = drive.brake_torque(t_end)
         self.plant.step(tm, tb, forces)
@@ -116,6 +130,8 @@ class BenchDevices:
         for k in self.packs:
             self.pressure_sensors[k].update(dt, self.valves[k].pressure)
             self.temperature_sensors[k].update(dt, tr.temperature[k])
+        for k, a in self.actuators.items():
+            self.clamp_sensors[k].update(dt, a.load)
 
     def read_fast(self) -> Readings:
         """Take one reading of the 1 kHz sensors (shaft speed/torque, pressure)."""
@@ -125,6 +141,8 @@ class BenchDevices:
             r.torque[s] = self.torque_sensors[s].read()
         for k in self.packs:
             r.pressure[k] = self.pressure_sensors[k].read()
+        for k, sensor in self.clamp_sensors.items():
+            r.clamp_load[k] = sensor.read()
         return r
 
     def read_temperatures(self) -> Readings:
@@ -148,4 +166,6 @@ class BenchDevices:
         for k in self.packs:
             out[f"pressure/{k}"] = self.pressure_sensors[k].saturation_count
             out[f"temperature/{k}"] = self.temperature_sensors[k].saturation_count
+        for k, sensor in self.clamp_sensors.items():
+            out[f"clamp_load/{k}"] = sensor.saturation_count
         return out

@@ -18,6 +18,7 @@ from ..bag.bulk import FixedLayout
 from ..bag.messages import (JointStateEncoder, encode_bool, encode_float64, encode_fluid_pressure,
                             encode_status, encode_temperature)
 from ..bag.topics import STATUS_LEVELS, bench_topics, full_name
+from ..bag.wrench import encode_wrench_stamped
 from ..bag.writer import BagWriter
 
 
@@ -34,11 +35,13 @@ class BenchRecording:
     """Topic handles, encoders and block buffers of every bench topic for one writer."""
 
     def __init__(self, writer: BagWriter, packs: Sequence[str], joint_names: Sequence[str],
-                 namespace: str = "/bench", window: int = 1000) -> None:
+                 namespace: str = "/bench", window: int = 1000, actuated: Sequence[str] = ()) -> None:
         self.writer = writer
         self.window = window
         self.handles = {}
-        for spec in bench_topics(packs):
+        self.actuated = [k for k in packs if k in set(actuated)]
+        packs = [k for k in packs if k not in set(actuated)]
+        for spec in bench_topics([*packs, *self.actuated], self.actuated):
             if spec.direction == "clock":
                 continue
             self.handles[spec.name] = writer.add_topic(full_name(spec.name, namespace), spec.msgtype)
@@ -57,6 +60,10 @@ class BenchRecording:
             for kind in ("truth", "sensors"):
                 self._buf[f"{kind}/pressure/{k}"] = _Buffered(pressure)
                 self._buf[f"{kind}/temperature/{k}"] = _Buffered(temperature)
+        for k in self.actuated:
+            self._buf[f"sensors/clamp_load/{k}"] = _Buffered(FixedLayout(
+                lambda t, v, k=k: encode_wrench_stamped(t, (0.0, 0.0, v[0]), frame_id=k), 1))
+        self._clamp_bufs = [(self._buf[f"sensors/clamp_load/{k}"], k) for k in self.actuated]
         self._events: list[tuple[int, str, bytes]] = []
         self.packs = list(packs)
         self._periodic: tuple | None = None
@@ -86,6 +93,9 @@ class BenchRecording:
             vals.append(p)
             vals.append(0.0)
         if fast:
+            for b, k in self._clamp_bufs:
+                b.stamps.append(stamp_ns)
+                b.values.append(readings.clamp_load[k])
             si[0].append(stamp_ns)
             si[1].extend((readings.speed["input"], readings.torque["input"]))
             so[0].append(stamp_ns)

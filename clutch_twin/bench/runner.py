@@ -74,7 +74,8 @@ class RunResult:
 
 
 def _initial_commands(cfg: BenchConfig) -> Commands:
-    return Commands({k: 0.0 for k in cfg.packs}, 0.0, None, 0.0)
+    return Commands({k: 0.0 for k in cfg.packs}, 0.0, None, 0.0,
+                    {k: a.initial_command for k, a in cfg.actuators.items()})
 
 
 def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, storage: str = "mcap",
@@ -103,11 +104,12 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
     ctl_every = max(1, int(round(1.0 / (ctl.rate * period))))
     max_steps = int(math.ceil(max_duration / period))
     writer = BagWriter(out, storage=storage, force=force) if out is not None else None
-    rec = BenchRecording(writer, packs, dev.truth.names) if writer is not None else None
+    rec = (BenchRecording(writer, packs, dev.truth.names, actuated=list(cfg.actuators))
+           if writer is not None else None)
     last_sent: dict[str, float] = {}
     fast_every, ir_every, p_every = every["fast"], every["ir"], every["pressure"]
     tt_every, status_every, hb_every = every["truth_temp"], every["status"], every["heartbeat"]
-    valves = [(k, dev.valves[k]) for k in packs]
+    valves = [(k, dev.valves[k]) for k in cfg.valve_packs]
     plant = dev.plant
     readings = dev.readings
     efforts: dict[str, list[float]] = {k: [] for k in packs}
@@ -160,7 +162,7 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
                 append(eff[col])
                 if fp[k] > powers[k]:
                     powers[k] = fp[k]
-                if temp[k] > max_temp[k]:
+                if k in temp and temp[k] > max_temp[k]:
                     max_temp[k] = temp[k]
         if writer is not None:
             rec.flush()
@@ -178,10 +180,11 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
             i_peak = max(range(len(e)), key=e.__getitem__)
             s.peak_torque, s.peak_time = e[i_peak], t0 + (i_peak + 1) * period
         s.peak_friction_power = powers[k]
-        s.max_temperature = max_temp[k]
+        s.max_temperature = max_temp.get(k, -math.inf)
         s.friction_work = dev.plant.pack_work(k)
-        th = dev.plant.thermal[k]
-        s.heat_to_oil, s.heat_stored = th.heat_to_oil, th.heat_stored
+        th = dev.plant.thermal.get(k)
+        if th is not None:
+            s.heat_to_oil, s.heat_stored = th.heat_to_oil, th.heat_stored
         if s.peak_torque > 0.0:
             thr = 0.01 * s.peak_torque
             s.torque_rise_time = t0 + (next(i for i, x in enumerate(e) if x > thr) + 1) * period
@@ -205,7 +208,8 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
 def _record_commands(rec: BenchRecording, stamp: int, cmds: Commands, last: dict[str, float],
                      heartbeat: bool) -> None:
     """Write command topics on change, and all of them at the heartbeat rate."""
-    values = {f"valve/{k}/command": v for k, v in cmds.valve.items()}
+    values = {f"valve/{k}/command": v for k, v in cmds.valve.items() if k not in cmds.actuator}
+    values.update({f"actuator/{k}/command": v for k, v in cmds.actuator.items()})
     values["motor/speed_command"] = cmds.motor_speed
     values["brake/current_command"] = cmds.brake_current
     if cmds.motor_torque_limit is not None:

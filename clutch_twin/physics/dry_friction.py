@@ -149,9 +149,11 @@ class DryDiscParams:
     mu_speeds: list = param(list(DEFAULT_SPEEDS), "m/s", "friction table: sliding speeds at r_eff",
                             min=0.0)
     mu_loads: list = param(list(DEFAULT_LOADS), "N", "friction table: clamp loads", min=0.0)
-    mu_table: list = param(surrogate_table(0.42, -0.002, 1.0e-5), "-",
-                           "friction table mu_k[speed][load] (surrogate mu_0 0.42, a_v -0.002 s/m, "
-                           "a_W 1e-5 1/N) [ASSUMED]", min=0.0, max=2.0)
+    mu_table: list = param([m for row in surrogate_table(0.42, -0.002, 1.0e-5) for m in row], "-",
+                           "friction table mu_k, row-major: len(mu_speeds) rows of len(mu_loads) "
+                           "values, flat (a ROS parameter is a flat array) or as nested rows "
+                           "(surrogate mu_0 0.42, a_v -0.002 s/m, a_W 1e-5 1/N) [ASSUMED]",
+                           min=0.0, max=2.0)
 
     def check(self) -> None:
         if not self.r_outer > self.r_inner:
@@ -173,7 +175,15 @@ class DryDiscParams:
         return self.faces * self.r_eff
 
     def table(self) -> DryFrictionTable:
-        return DryFrictionTable(self.mu_speeds, self.mu_loads, self.mu_table)
+        """The :class:`DryFrictionTable` of these parameters (flat ``mu_table`` split into rows)."""
+        mu = self.mu_table
+        if mu and not isinstance(mu[0], (list, tuple)):
+            n = len(self.mu_loads)
+            if n == 0 or len(mu) != n * len(self.mu_speeds):
+                raise FrictionError(f"friction table mu_table has {len(mu)} values, need "
+                                    f"{len(self.mu_speeds)} speeds x {n} loads = {n * len(self.mu_speeds)}")
+            mu = [mu[i * n:(i + 1) * n] for i in range(len(self.mu_speeds))]
+        return DryFrictionTable(self.mu_speeds, self.mu_loads, mu)
 
 
 class DryDiscFriction(FrictionLaw):
