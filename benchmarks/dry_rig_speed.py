@@ -36,19 +36,22 @@ def main() -> int:
     cfg = load_bench_config(ROOT / "config" / "dry_clutch_rig.yaml")
     prog = load_program(ROOT / "config" / "programs" / "dry_fast.yaml", cfg.packs)
     with tempfile.TemporaryDirectory() as tmp:
-        walls = []
+        walls, cpus = [], []
         for i in range(args.repeat):
             out = Path(tmp) / f"run{i}"
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             res = run_program(cfg, prog, out)
             walls.append(time.perf_counter() - t0)
-        wall = min(walls)
+            cpus.append(time.process_time() - c0)
+        wall, cpu = min(walls), min(cpus)
         print(f"dry_fast.yaml in-process with the full bag: {res.duration:.2f} s simulated, "
-              f"{res.messages} messages, wall {wall:.3f} s -> RTF {res.duration / wall:.1f} (goal >= 20)")
-        t0 = time.perf_counter()
+              f"{res.messages} messages, wall {wall:.3f} s -> RTF {res.duration / wall:.1f} (goal >= 20); "
+              f"CPU time {cpu:.3f} s -> {res.duration / cpu:.1f} per CPU-second")
+        t0, c0 = time.perf_counter(), time.process_time()
         res = run_program(cfg, prog, None)
-        w2 = time.perf_counter() - t0
-        print(f"  without a bag: wall {w2:.3f} s -> RTF {res.duration / w2:.1f}")
+        w2, c2 = time.perf_counter() - t0, time.process_time() - c0
+        print(f"  without a bag: wall {w2:.3f} s -> RTF {res.duration / w2:.1f}; CPU {c2:.3f} s -> "
+              f"{res.duration / c2:.1f}")
         bag = Path(tmp) / "run0"
         from clutch_twin.analysis import stability as ST
         t0 = time.perf_counter()

@@ -49,7 +49,10 @@ class BenchDevices:
         self.actuators = {k: ClutchActuator(cfg.actuators[k], cfg.clamp[k]) for k in cfg.actuators}
         self.clamp_sensors = {k: clamp_load_sensor(cfg.clamp_load_sensor, f"clamp_load/{k}", seed)
                               for k in self.actuators}
-        self._has_brake = "brake_torque" in cfg.network.bindings()
+        bound = cfg.network.bindings()
+        self._has_brake = "brake_torque" in bound
+        motor = next((c for c in cfg.network.connections if c.name in bound.get("motor_torque", ())), None)
+        self._motor_at = motor.params["at"] if motor is not None else None
         self.motor = DriveMotor(cfg.motor)
         self.brake = PowderBrake(cfg.brake)
         self.plant = Drivetrain(cfg.plant, cfg.network, self.period)
@@ -103,7 +106,7 @@ class BenchDevices:
         if self._has_brake:
             w_in, w_out = self.plant.speeds()
         else:
-            w_in, w_out = self.plant.channel_speed("motor_torque"), 0.0
+            w_in, w_out = self.plant.speed(self._motor_at), 0.0
         speed_cmd = cmd.motor_speed if drive.motor_speed is None else drive.motor_speed(t_end)
         tm = self.motor.step(dt, w_in, speed_cmd, cmd.motor_torque_limit)
         tb = self.brake.step(dt, cmd.brake_current, w_out) if self._has_brake else 0.0

@@ -57,6 +57,7 @@ class ClutchActuator:
         self.load = self.curve.load(self.travel)
         self._dt = -1.0
         self._alpha = 1.0
+        self._target_of: tuple[float, float] = (math.nan, 0.0)    # (command, travel) cache
 
     @property
     def w_max(self) -> float:
@@ -93,7 +94,13 @@ class ClutchActuator:
             tau = self.params.time_constant
             self._dt = dt
             self._alpha = 1.0 - math.exp(-dt / tau) if tau > 0.0 else 1.0
-        target = self.curve.params.release_travel if self.estopped else self.target_travel(self.command)
+        if self.estopped:
+            target = self.curve.params.release_travel
+        elif self._target_of[0] == self.command:
+            target = self._target_of[1]
+        else:
+            target = self.target_travel(self.command)
+            self._target_of = (self.command, target)
         self.travel += (target - self.travel) * self._alpha
         self.load = self.curve.load(self.travel)
         return self.load

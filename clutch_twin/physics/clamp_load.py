@@ -29,6 +29,7 @@ Units: m, N, Pa.
 """
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass
 
@@ -160,13 +161,19 @@ class ClampLoadCurve:
         self._u = u[keep]
         self._w = f[keep]
         self._d = d[keep]
+        self._ul = self._u.tolist()
+        self._wl = self._w.tolist()
         self.w_max = float(np.interp(p.u_engaged, self._u, self._w))
 
     def load_of_deflection(self, u: float) -> float:
         """``W`` [N] at series deflection ``u`` [m] (0 for u <= 0)."""
         if u <= 0.0:
             return 0.0
-        return float(np.interp(u, self._u, self._w))
+        us, ws = self._ul, self._wl
+        if u >= us[-1]:
+            return ws[-1]
+        i = bisect.bisect_right(us, u) - 1
+        return ws[i] + (ws[i + 1] - ws[i]) * (u - us[i]) / (us[i + 1] - us[i])
 
     def split(self, u: float) -> tuple[float, float]:
         """(diaphragm deflection d, cushion deflection dc) [m] at series deflection ``u``."""
@@ -191,5 +198,10 @@ class ClampLoadCurve:
         """
         p = self.params
         w = min(max(load, 0.0), self.w_max)
-        u = float(np.interp(w, self._w, self._u))
+        us, ws = self._ul, self._wl
+        if w <= ws[0]:
+            u = us[0]
+        else:
+            i = min(bisect.bisect_right(ws, w), len(ws) - 1) - 1
+            u = us[i] + (us[i + 1] - us[i]) * (w - ws[i]) / (ws[i + 1] - ws[i])
         return (p.u_engaged - u) * p.lever

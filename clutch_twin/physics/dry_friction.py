@@ -92,11 +92,34 @@ class DryFrictionTable:
         if any(not (math.isfinite(m) and m >= 0.0) for r in rows for m in r):
             raise FrictionError("friction table coefficients must be finite and >= 0")
         self.mu = rows
+        self._grid = len(self.speeds) > 1 and len(self.loads) > 1
+        self._last = (len(self.speeds) - 2, len(self.loads) - 2)
 
     def __call__(self, v: float, w: float) -> float:
         """``mu_k`` at sliding speed ``|v|`` [m/s] and clamp load ``w`` [N]."""
-        i, fi, _ = _cell(self.speeds, abs(v))
-        j, fj, _ = _cell(self.loads, w)
+        if v < 0.0:
+            v = -v
+        xs, ys = self.speeds, self.loads
+        if self._grid:                            # the hot path, inlined
+            if v <= xs[0]:
+                i, fi = 0, 0.0
+            elif v >= xs[-1]:
+                i, fi = self._last[0], 1.0
+            else:
+                i = bisect.bisect_right(xs, v) - 1
+                fi = (v - xs[i]) / (xs[i + 1] - xs[i])
+            if w <= ys[0]:
+                j, fj = 0, 0.0
+            elif w >= ys[-1]:
+                j, fj = self._last[1], 1.0
+            else:
+                j = bisect.bisect_right(ys, w) - 1
+                fj = (w - ys[j]) / (ys[j + 1] - ys[j])
+            r0, r1 = self.mu[i], self.mu[i + 1]
+            a = r0[j] + (r0[j + 1] - r0[j]) * fj
+            return a + (r1[j] + (r1[j + 1] - r1[j]) * fj - a) * fi
+        i, fi, _ = _cell(xs, v)
+        j, fj, _ = _cell(ys, w)
         m = self.mu
         if len(self.speeds) == 1:
             row = m[0]
