@@ -79,7 +79,7 @@ def test_bag_has_the_dry_rig_topics(bag: Path) -> None:
 
 
 def test_analyze_stability_on_the_rig_bag(bag: Path, tmp_path: Path, capsys) -> None:
-    assert main(["analyze", "stability", str(bag), "--json", "--plot", str(tmp_path)]) == 0
+    assert main(["analyze", "stability", str(bag), "--json", "--plot", str(tmp_path), "--config", RIG]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["clutch"] == "c1"
     assert out["t_lock_s"] - out["t_kiss_s"] == pytest.approx(1.1, abs=0.01)
@@ -102,3 +102,9 @@ def test_bad_rig_sections_name_the_key(tmp_path: Path, old: str, new: str, key: 
     f.write_text(text.replace(old, new, 1))
     with pytest.raises(ConfigError, match=key.replace(".", r"\.")):
         load_rig(str(f))
+
+
+def test_analyze_stability_refuses_a_clutch_that_is_not_a_dry_disc(bag: Path, capsys) -> None:
+    hmcvt = str(ROOT / "config" / "hmcvt.yaml")
+    assert main(["analyze", "stability", str(bag), "--config", hmcvt]) == 2
+    assert "clutch_plant.c1: not a dry_disc element" in capsys.readouterr().err

@@ -254,6 +254,21 @@ def load_model(path: str | Path) -> tuple[S.SixDofParams, DryDiscParams | None]:
     return model, disc
 
 
+def disc_from_config(path: str, clutch: str) -> DryDiscParams:
+    """The ``dry_disc`` parameters of element ``clutch`` in the bench params file ``path``."""
+    from clutch_twin.bench.config_model import load_bench_config
+    from clutch_twin.config import ConfigError
+
+    try:
+        cfg = load_bench_config(path)
+    except ConfigError as exc:
+        raise S.StabilityError(str(exc)) from None
+    f = cfg.network.friction(clutch)
+    if f is None or not isinstance(f.params, DryDiscParams):
+        raise S.StabilityError(f"{path}: clutch_plant.{clutch}: not a dry_disc element of this bench")
+    return f.params
+
+
 # --------------------------------------------------------------------------- output
 
 def format_result(res: StabilityResult, clutch: str) -> str:
@@ -376,6 +391,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--clutch", help="clutch name <k> (default: the one sensors/clamp_load/<k> topic)")
     p.add_argument("--model", help="YAML with stability: (6-DoF parameters) and disc: (dry disc "
                    "radii, faces, friction table) sections; default: the [ASSUMED] defaults")
+    p.add_argument("--config", help="bench params file of the run (e.g. config/dry_clutch_rig.yaml): "
+                   "the clutch's dry_disc radii, faces and friction table (instead of --model disc:)")
     p.add_argument("--tilt-csv", help="tilt-test CSV (load_N, lever_m, angle_deg): fit "
                    "M = k1*phi + k3*phi^3 and use k1 as the disc tilt stiffness")
     p.add_argument("--rate", type=float, default=2000.0, help="analysis steps per second (>= 1000)")
@@ -393,6 +410,8 @@ def run(args: argparse.Namespace) -> int:
             fit, tilt_text = tilt_report(Path(args.tilt_csv))
             model = dataclasses.replace(model, k_ct=max(fit.k1, 0.0))
         sig, clutch = read_signals(args.bag, args.clutch)
+        if args.config:
+            disc = disc_from_config(args.config, clutch)
         res = analyse(sig, model, disc, rate=args.rate, kiss_load=args.kiss_load,
                       lock_threshold=args.lock_threshold, simulate=bool(args.plot))
         files: list[Path] = []
