@@ -60,9 +60,12 @@ NODE_NAMES: tuple[str, ...] = (
     "solenoid_valve", "drive_motor", "clutch_plant", "powder_brake",
     "torque_speed_sensor", "pressure_sensor", "temperature_sensor",
     "controller", "recorder", "replayer", "bench_clock",
-    "clutch_actuator", "clamp_load_sensor",
 )
 """Node names a params file may address (DESIGN §4)."""
+
+SECTION_NAMES: tuple[str, ...] = NODE_NAMES + ("clutch_actuator", "clamp_load_sensor")
+"""Sections a params file may have: the nodes, and devices of the dry-clutch rig that run in
+process only so far (no node executable yet)."""
 
 COMMON_KEY = "/**"
 PARAMS_KEY = "ros__parameters"
@@ -344,7 +347,7 @@ def _node_of(key: str) -> str | None:
     if key == COMMON_KEY:
         return COMMON_KEY
     for lead in ("/**/", NAMESPACE + "/", ""):
-        if key.startswith(lead) and key[len(lead):] in NODE_NAMES:
+        if key.startswith(lead) and key[len(lead):] in SECTION_NAMES:
             return key[len(lead):]
     return None
 
@@ -367,8 +370,8 @@ class ParamsFile:
 
     def get(self, node: str) -> dict[str, Any]:
         """Effective parameters of ``node`` (common merged under its own)."""
-        if node not in NODE_NAMES:
-            raise ConfigError(self.path, node, f"unknown node (known: {', '.join(NODE_NAMES)})")
+        if node not in SECTION_NAMES:
+            raise ConfigError(self.path, node, f"unknown node (known: {', '.join(SECTION_NAMES)})")
         merged = dict(self.common)
         merged.update(self.nodes.get(node, {}))
         return merged
@@ -378,7 +381,7 @@ class ParamsFile:
         doc: dict[str, Any] = {}
         if self.common:
             doc[COMMON_KEY] = {PARAMS_KEY: _nest(self.common)}
-        for node in NODE_NAMES:
+        for node in SECTION_NAMES:
             if node in self.nodes:
                 doc[f"/**/{node}"] = {PARAMS_KEY: _nest(self.nodes[node])}
         header = f"# Effective clutch_twin configuration (from {self.path})\n"
@@ -425,7 +428,7 @@ def parse_params(data: Any, file: str = "<params>") -> ParamsFile:
         node = _node_of(key)
         if node is None:
             raise ConfigError(file, key, (
-                f"unknown node name (known: {', '.join(NODE_NAMES)}; "
+                f"unknown node name (known: {', '.join(SECTION_NAMES)}; "
                 f"written as NAME, /**/NAME, {NAMESPACE}/NAME, or /** for every node)"))
         if not isinstance(section, dict) or PARAMS_KEY not in section:
             raise ConfigError(file, key, f"missing {PARAMS_KEY} (expected '{key}: {{{PARAMS_KEY}: {{...}}}}')")
@@ -514,9 +517,9 @@ def apply_overrides(pf: ParamsFile, overrides: Sequence[str]) -> ParamsFile:
         node, name = target.split(".", 1)
         if not node or not name or any(not _PARAM_TOKEN.match(t) for t in name.split(".")):
             raise ConfigError(pf.path, "--set", f"expected NODE.PARAM=VALUE, got {item!r}")
-        if node not in NODE_NAMES:
+        if node not in SECTION_NAMES:
             raise ConfigError(pf.path, "--set", (
-                f"unknown node {node!r} in {item!r} (known: {', '.join(NODE_NAMES)})"))
+                f"unknown node {node!r} in {item!r} (known: {', '.join(SECTION_NAMES)})"))
         try:
             value = parse_yaml_scalar(raw.strip())
         except YamlError as exc:

@@ -66,7 +66,8 @@ def run_until(ex: ProgramExecutor, t_end: float, make: Callable[[float], Measure
 
 @pytest.mark.parametrize("path", PROGRAMS, ids=lambda p: p.name)
 def test_every_shipped_program_loads(path: Path) -> None:
-    prog = load_program(path, PACKS)
+    packs = ("c1",) if path.name.startswith("dry_") else PACKS     # the dry-clutch rig's disc
+    prog = load_program(path, packs)
     assert prog.steps
     assert prog.source == str(path)
 
