@@ -150,7 +150,10 @@ def bench_config(pf: ParamsFile) -> BenchConfig:
         plant.substeps(common.device_period)
     except ParamError as exc:
         raise ConfigError(path, "/**.device_period", exc.reason) from None
-    check_bindings(network, file=path, devices=bench_devices(pf), clamp=packs)
+    devices = bench_devices(pf)
+    if actuated and "powder_brake" not in pf.nodes:
+        del devices["brake_torque"]          # a dry-clutch rig loads its shaft with a road load
+    check_bindings(network, file=path, devices=devices, clamp=packs)
     check_hold(plant, network, packs, file=path)
     check_plant(plant, network, common.device_period, file=path)
     def section(node: str, cls: type) -> Any:
