@@ -56,6 +56,11 @@ def _value(spec: Key) -> dict[str, Any]:
     elif spec.kind == "per_pack":
         out = {"type": "object", "propertyNames": {"pattern": PACK_PATTERN},
                "additionalProperties": _setpoint(spec)}
+    elif spec.kind == "per_pack_profile":
+        one = _setpoint(spec)
+        one["oneOf"].append({"$ref": "#/$defs/profile"})
+        out = {"type": "object", "propertyNames": {"pattern": PACK_PATTERN},
+               "additionalProperties": one}
     elif spec.kind == "section":
         out = {"$ref": f"#/$defs/{spec.section}"}
     elif spec.kind == "list":

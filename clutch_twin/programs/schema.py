@@ -16,6 +16,8 @@ A program is a named sequence of steps run by
           motor_torque_limit: 2000  # N·m
           brake_current: 0.14     # A, or {ramp_to: v, duration: s}
           valve: {k1: 0}          # per pack, 0 (drained) .. 1, or a ramp
+          actuator: {c1: 0}       # dry clutch release actuator, 0 (released) .. 1 (engaged),
+                                  # a ramp, or {profile: exponential, closure: s, tau: s, to: 1}
         wait: {time: 3.0}         # s
       - name: engage
         set: {valve: {k1: 1}}
@@ -32,6 +34,10 @@ value [Pa]}``; ``temperature_below``/``temperature_above`` ``{pack, value
 ``hold`` [s] asks the condition to stay true that long without interruption.
 A step without ``wait`` advances at once.
 
+A ``profile`` (:mod:`clutch_twin.programs.profiles`) runs, like a ramp, from
+the value in force at step start to ``to`` (default 1) over ``closure`` [s]
+with time constant ``tau`` [s] (default ``closure/3``).
+
 Validation is strict: unknown keys, wrong types, negative times, valve values
 outside [0, 1], unknown packs and empty programs raise :class:`ProgramError`
 with the key path, e.g. ``steps[2].wait.until.slip_below.pack``.
@@ -46,10 +52,11 @@ from pathlib import Path
 from typing import Any, Sequence, Union
 
 from clutch_twin.config import LocatedError, read_yaml_file
+from clutch_twin.programs.profiles import PROFILES
 
 __all__ = [
     "ProgramError", "Program", "Limits", "Step", "StepCommands", "Ramp", "Wait",
-    "Condition", "CONDITIONS", "Key", "SECTIONS", "load_program", "parse_program",
+    "Condition", "CONDITIONS", "Key", "SECTIONS", "load_program", "parse_program", "Profile",
 ]
 
 _PACK_NAME = re.compile(r"^[a-z][a-z0-9_]*$")
@@ -101,7 +108,18 @@ class Ramp:
     duration: float
 
 
-Setpoint = Union[float, Ramp]
+@dataclass(frozen=True)
+class Profile:
+    """Shaped transition (``kind`` in :data:`~clutch_twin.programs.profiles.PROFILES`) from the
+    value in force at step start to ``to`` over ``closure`` [s], time constant ``tau`` [s]."""
+
+    kind: str
+    closure: float
+    tau: float
+    to: float = 1.0
+
+
+Setpoint = Union[float, Ramp, Profile]
 
 
 @dataclass(frozen=True)
@@ -109,7 +127,8 @@ class StepCommands:
     """Commands a step applies at its start; ``None`` (or an absent pack) keeps the value in force.
 
     ``valve`` per pack [-] (0..1), ``motor_speed`` [rad/s],
-    ``motor_torque_limit`` [N·m], ``brake_current`` [A].
+    ``motor_torque_limit`` [N·m], ``brake_current`` [A], ``actuator`` per
+    dry clutch [-] (0 released .. 1 engaged).
     """
 
     valve: dict[str, Setpoint] = field(default_factory=dict, metadata=key(
@@ -121,6 +140,9 @@ class StepCommands:
         "number", "drive torque limit", unit="N·m", lo=0.0))
     brake_current: Setpoint | None = field(default=None, metadata=key(
         "setpoint", "powder-brake excitation current", unit="A", lo=0.0))
+    actuator: dict[str, Setpoint] = field(default_factory=dict, metadata=key(
+        "per_pack_profile", "dry-clutch release actuator per clutch, 0 = released .. 1 = engaged, "
+        "or a {profile, closure[, tau, to]} engagement profile", lo=0.0, hi=1.0))
 
 
 # condition name -> (quantity, above, subject key, unit)
@@ -232,6 +254,7 @@ class Program:
         used: set[str] = set()
         for step in self.steps:
             used.update(step.set.valve)
+            used.update(step.set.actuator)
             until = step.wait.until if step.wait else None
             if until is not None and CONDITIONS[until.kind][2] == "pack":
                 used.add(until.subject)
@@ -273,6 +296,13 @@ SECTIONS: dict[str, dict[str, Key]] = {
     "ramp": {
         "ramp_to": Key("number", "value at the end of the ramp", required=True),
         "duration": Key("time", "ramp duration", required=True),
+    },
+    "profile": {
+        "profile": Key("choice", "profile shape", required=True, choices=tuple(PROFILES)),
+        "closure": Key("time", "closure time, kiss point to full engagement", required=True,
+                       lo_exclusive=True),
+        "tau": Key("time", "time constant (default closure/3)", lo_exclusive=True),
+        "to": Key("number", "value at the end of the profile", lo=0.0, hi=1.0, default=1.0),
     },
 }
 
@@ -360,14 +390,17 @@ class _Parser:
             return self.time(value, key, positive=spec.lo_exclusive)
         if spec.kind == "setpoint":
             return self.setpoint(value, key, spec.unit, lo=spec.lo, hi=spec.hi)
-        if spec.kind == "per_pack":
+        if spec.kind in ("per_pack", "per_pack_profile"):
             if not isinstance(value, dict):
                 raise self.error(key, f"expected a mapping of pack: command, got {_show(value)}")
             out: dict[str, Setpoint] = {}
             for pack, v in value.items():
                 pkey = self.join(key, str(pack))
                 self.pack(pack, pkey)
-                out[pack] = self.setpoint(v, pkey, spec.unit, lo=spec.lo, hi=spec.hi)
+                if spec.kind == "per_pack_profile" and isinstance(v, dict) and "profile" in v:
+                    out[pack] = self.profile(v, pkey)
+                else:
+                    out[pack] = self.setpoint(v, pkey, spec.unit, lo=spec.lo, hi=spec.hi)
             return out
         raise AssertionError(f"no generic parser for kind {spec.kind!r}")
 
@@ -415,6 +448,16 @@ class _Parser:
         d = self.section(data, key, "set")
         return StepCommands(**{name: self.value(spec, d[name], self.join(key, name))
                                for name, spec in SECTIONS["set"].items() if name in d})
+
+    def profile(self, value: dict[str, Any], key: str) -> Profile:
+        d = self.mapping(value, key, ("profile", "closure", "tau", "to"),
+                         required=("profile", "closure"))
+        kind = self.string(d["profile"], self.join(key, "profile"), choices=PROFILES)
+        closure = self.time(d["closure"], self.join(key, "closure"), positive=True)
+        tau = (self.time(d["tau"], self.join(key, "tau"), positive=True) if "tau" in d
+               else closure / 3.0)
+        to = self.number(d.get("to", 1.0), self.join(key, "to"), "-", lo=0.0, hi=1.0)
+        return Profile(kind, closure, tau, to)
 
     def wait(self, data: Any, key: str) -> Wait:
         d = self.section(data, key, "wait")
