@@ -654,3 +654,33 @@ def _generic(reader: Any, raws: list[bytes], msgtype: str) -> Decoded:
                 fields[key] = np.array(values)
     has_header = len(stamps) == len(msgs) and len(msgs) > 0
     return (np.array(stamps, dtype=np.int64) if has_header else None), fields, None
+
+
+# --------------------------------------------------------------------------- Imu (fast path)
+
+def _fast_imu(raws: list[bytes]) -> Decoded:
+    """sensor_msgs/Imu of one layout cut out of the byte matrix (same fields as rosbags')."""
+    mat = _matrix(raws)
+    if mat is None or len(mat[0]) < 16 or not _same(mat, 12, 16):
+        raise M.CdrError("sensor_msgs/msg/Imu: messages of several layouts")
+    (flen,) = _U32.unpack_from(raws[0], 12)
+    off = 16 + flen
+    off += -(off - 4) % 8
+    if off + 8 * 37 != mat.shape[1]:
+        raise M.CdrError("sensor_msgs/msg/Imu: unexpected size")
+    fields: dict[str, np.ndarray] = {}
+    for name, count in (("orientation", 4), ("orientation_covariance", 9),
+                        ("angular_velocity", 3), ("angular_velocity_covariance", 9),
+                        ("linear_acceleration", 3), ("linear_acceleration_covariance", 9)):
+        block = _f64(mat, off, count)
+        off += 8 * count
+        if name.endswith("covariance"):
+            fields[name] = block
+        else:
+            for i, axis in enumerate("xyzw"[:count]):
+                fields[f"{name}.{axis}"] = np.ascontiguousarray(block[:, i])
+    return _stamps(mat), fields, None
+
+
+_FAST["sensor_msgs/msg/Imu"] = _fast_imu
+_FALLBACK["sensor_msgs/msg/Imu"] = _generic
