@@ -148,3 +148,21 @@ def test_segment_cycles_merges_short_gaps_and_drops_blips() -> None:
     cycles = J.segment_cycles(t, tq)
     assert [(round(t[a], 2), round(t[b - 1], 2)) for a, b in cycles] == [(1.01, 4.99),
                                                                          (12.01, 14.99)]
+
+
+def test_moving_source_at_low_speed_on_a_large_source_is_the_1d_solution() -> None:
+    k, alpha, q, t = 60.2, 1.59e-5, 1.0e5, 0.5
+    rise = J.moving_source_temperature(1e-4, q, t, 0.2, 0.2, k, alpha, order=48)
+    assert rise == pytest.approx(2 * q / k * math.sqrt(alpha * t / math.pi), rel=1e-3)
+
+
+def test_moving_source_at_high_peclet_number_heats_the_trailing_edge_for_the_contact_time() -> None:
+    # Vx = 9 m/s over a 37 mm lining: each drum point is under the source for l/V = 4.1 ms,
+    # so the trailing edge sees the 1-D rise of that contact time; the leading edge stays cold
+    k, alpha, q, v, l = 60.2, 1.59e-5, 1.0e5, 9.0, 0.037
+    trailing = J.moving_source_temperature(v, q, 1.0, l, 0.022, k, alpha, x=-l / 2, order=48)
+    assert trailing == pytest.approx(2 * q / k * math.sqrt(alpha * (l / v) / math.pi), rel=0.01)
+    leading = J.moving_source_temperature(v, q, 1.0, l, 0.022, k, alpha, x=l / 2, order=48)
+    assert leading < 0.01 * trailing
+    assert J.moving_source_temperature(v, q, 1.0, l, 0.022, k, alpha, fraction=0.25,
+                                       x=-l / 2, order=48) == pytest.approx(0.25 * trailing)

@@ -15,8 +15,11 @@ dynamometer" section):
 Per engagement cycle (segmented from the clutch torque): Ts, Td, Ts/Td and its
 class against 1.275, dmu/dVx of a straight-line fit at low Vx, the
 negative-damping criterion, Vc, max pn/p with its time, the lining surface
-temperature rise (1-D Duhamel surrogate), the accelerometers' peak frequency
-and RMS.  mu(t) is inferred from the torque through the shoe model's moment
+temperature rise (1-D Duhamel surrogate, lining side, heat share Rw), the drum's
+trailing-edge rise from the full moving-source integral (PHYSICS 2.12 Eq. 24-26
+with the cycle's mean flux and Vx over its sliding time; the drum moves past
+the contact at Vx, so the moving-source solution belongs to the drum, with heat
+share 1 - Rw), the accelerometers' peak frequency and RMS.  mu(t) is inferred from the torque through the shoe model's moment
 balance (PHYSICS 2.12 "friction from measured torque"), which also gives the
 contact pressure p(t) and the normal force Fn(t).  The shoe geometry and the
 lining come from the bag's ``clutch_twin_config.yaml`` when it has them (any
@@ -96,6 +99,7 @@ class CycleResult:
     pn_max: float
     pn_max_time: float       # relative to the cycle start
     temperature_rise: float
+    flash_temperature: float  # drum trailing edge, moving-source integral [K]
     ir_rise: float
     accel_peak_hz: dict[str, float] = field(default_factory=dict)
     accel_rms: dict[str, float] = field(default_factory=dict)
@@ -291,6 +295,15 @@ def analyze_cycle(ctx: Context, sig: Signals, i0: int, i1: int, number: int,
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 1e-3
     mat = lin.material
     rise = J.surface_temperature_rise(q, dt, mat.conductivity, mat.diffusivity)
+    sliding = np.isfinite(mu) & (q > 0.0)
+    flash = math.nan
+    if sliding.any():
+        cl = ctx.clutch
+        length = cl.params.drum_radius * cl.arc
+        flash = J.moving_source_temperature(
+            float(np.mean(np.abs(vx[sliding]))), float(np.mean(q[sliding])) / lib.heat_partition(code),
+            float(sliding.sum()) * dt, length, cl.params.lining_width, lib.drum.conductivity,
+            lib.drum.diffusivity, fraction=1.0 - lib.heat_partition(code), x=-0.5 * length)
     ir_rise = math.nan
     if sig.ir is not None:
         it, iv = sig.ir
@@ -319,7 +332,8 @@ def analyze_cycle(ctx: Context, sig: Signals, i0: int, i1: int, number: int,
         lock_time=tt.lock_time - t[0] if math.isfinite(tt.lock_time) else math.nan,
         slope=slope, slope_points=npts, critical_slope=crit, unstable=unstable,
         normal_force=fn_low, vc=vc, pn_max=pn_max, pn_max_time=pn_t,
-        temperature_rise=float(rise.max()) if len(rise) else math.nan, ir_rise=ir_rise,
+        temperature_rise=float(rise.max()) if len(rise) else math.nan,
+        flash_temperature=flash, ir_rise=ir_rise,
         accel_peak_hz=peaks, accel_rms=rms)
     tr = CycleTraces(t, torque, vx, mu, pn, rise, sig.drive[i0:i1], sig.spider[i0:i1],
                      sig.drum[i0:i1], (slope, icpt), accel, spectra, lines)
@@ -348,9 +362,10 @@ def analyze_bag(bag: Path, opts: argparse.Namespace) -> tuple[Context, list[Cycl
 # ------------------------------------------------------------------- output
 
 COLUMNS = ("cycle", "t_start", "ts", "td", "ratio", "judder_class", "slope", "critical_slope",
-           "unstable", "vc", "pn_max", "pn_max_time", "temperature_rise", "ir_rise")
+           "unstable", "vc", "pn_max", "pn_max_time", "temperature_rise", "flash_temperature",
+           "ir_rise")
 HEADS = ("cyc", "t0 s", "Ts Nm", "Td Nm", "Ts/Td", "class", "dmu/dVx", "-C/Fn", "unstable",
-         "Vc m/s", "pn/p max", "at s", "dT_s K", "dT_IR K")
+         "Vc m/s", "pn/p max", "at s", "dT_s K", "dT_drum K", "dT_IR K")
 
 
 def _fmt(v: Any) -> str:

@@ -28,7 +28,7 @@ import numpy as np
 __all__ = ["JUDDER_LIMIT", "TD_VELOCITY", "TD_WINDOW", "segment_cycles", "TsTd", "ts_td",
            "judder_class", "friction_slope", "negative_damping", "critical_velocity",
            "pressure_undulation", "max_with_time", "surface_temperature_rise", "resample",
-           "spectrum", "defect_lines", "DefectLine"]
+           "spectrum", "defect_lines", "DefectLine", "moving_source_temperature"]
 
 #: Ts/Td below which the study classes a cycle judder-acceptable (1.2 in earlier work).
 JUDDER_LIMIT = 1.275
@@ -258,3 +258,67 @@ def defect_lines(f_drive: float, f_fl: float, m_max: int = 2, n_max: int = 2,
                     if all(abs(f - d.f) > 1e-9 for d in out):
                         out.append(DefectLine(float(f), m, n, sign))
     return sorted(out, key=lambda d: d.f)
+
+
+def _time_integral_scaled(a: np.ndarray, big_w: float, shift: np.ndarray) -> np.ndarray:
+    """``exp(shift) * int_0^W w**-1.5 * exp(-w - a**2/(4w)) dw`` without overflow.
+
+    Closed form ``sqrt(pi)/a*(exp(-a)*erfc(a/(2 sqrt W) - sqrt W) + exp(a)*erfc(a/(2 sqrt W)
+    + sqrt W))``; the second term is written with erfcx, and ``shift`` (the
+    moving-frame factor, <= a) is folded into the exponents.
+    """
+    from scipy.special import erfc, erfcx
+    sw = math.sqrt(big_w)
+    s1 = a / (2.0 * sw) - sw
+    s2 = a / (2.0 * sw) + sw
+    t1 = np.exp(shift - a) * erfc(s1)
+    t2 = np.exp(shift - (a * a / (4.0 * big_w) + big_w)) * erfcx(s2)
+    return math.sqrt(math.pi) / a * (t1 + t2)
+
+
+def moving_source_temperature(vx: float, flux: float, t: float, length: float, width: float,
+                              conductivity: float, diffusivity: float, fraction: float = 1.0,
+                              x: float = 0.0, y: float = 0.0, z: float = 0.0,
+                              order: int = 24) -> float:
+    """Temperature rise [K] of a half-space under a rectangular source moving at ``vx``.
+
+    PHYSICS 2.12 Eqs. 24-26 (the source's full moving-source integral)::
+
+        T = fraction*q*Vx/(8*K*alpha*pi**1.5) * int_{-l/2}^{l/2} int_{-B/2}^{B/2}
+            exp(-(X - Xi)*Vx/(2 alpha)) * int_0^{Vx**2 t/(4 alpha)} w**-1.5
+            exp(-w - u**2/(4w)) dw  dy_i dX_i,     u = Vx*r/(2 alpha)
+
+    with ``q = flux`` [W/m^2] over the ``length x width`` [m] rectangle (so
+    ``Q = q*l*B``), heating for ``t`` [s]; ``(x, y, z)`` [m] is the point in the
+    source's frame (x along the motion, z into the body).  The time integral is
+    done in closed form; the rectangle is split at the point into up to four
+    sub-rectangles with the point at a corner, each integrated by Gauss-Legendre
+    (``order`` points per side) after ``Xi = x + dX*s**2`` (likewise y), which
+    clusters the nodes at the point and cancels the 1/r singularity.
+    """
+    if not (vx > 0.0 and t > 0.0):
+        return 0.0
+    k = vx / (2.0 * diffusivity)
+    big_w = vx * vx * t / (4.0 * diffusivity)
+    g, wts = np.polynomial.legendre.leggauss(order)
+    s_nodes, s_w = 0.5 * (g + 1.0), 0.5 * wts          # Gauss-Legendre on [0, 1]
+    total = 0.0
+    xc = min(max(x, -length / 2), length / 2)
+    yc = min(max(y, -width / 2), width / 2)
+    # sub-rectangles with the point at a corner; Xi = xc + dX*s**2 (Jacobian 2*dX*s)
+    for span_x in (-length / 2 - xc, length / 2 - xc):
+        if span_x == 0.0:
+            continue
+        xi = xc + span_x * s_nodes ** 2
+        wx = 2.0 * abs(span_x) * s_nodes * s_w
+        for span_y in (-width / 2 - yc, width / 2 - yc):
+            if span_y == 0.0:
+                continue
+            yi = yc + span_y * s_nodes ** 2
+            wy = 2.0 * abs(span_y) * s_nodes * s_w
+            dx = x - xi[:, None]
+            r = np.sqrt(dx ** 2 + (y - yi[None, :]) ** 2 + z * z)
+            a = np.maximum(k * r, 1e-300)
+            vals = _time_integral_scaled(a, big_w, -dx * k)
+            total += float(np.sum(wx[:, None] * wy[None, :] * vals))
+    return fraction * flux * vx / (8.0 * conductivity * diffusivity * math.pi ** 1.5) * total

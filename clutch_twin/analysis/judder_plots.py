@@ -124,6 +124,8 @@ def summary_plot(path: Path, ctx: Any, results: Sequence[Any]) -> None:
     a.set(xlabel="cycle", ylabel="max |pn/p|", title="pressure undulation peak")
     a = ax[1, 1]
     a.plot(c, [r.temperature_rise for r in results], "o-", label="lining surface (1-D)")
+    a.plot(c, [r.flash_temperature for r in results], "^-",
+           label="drum trailing edge (moving source)")
     if any(math.isfinite(r.ir_rise) for r in results):
         a.plot(c, [r.ir_rise for r in results], "s-", label="drum IR reading")
     a.set(xlabel="cycle", ylabel="temperature rise [K]", title="temperature rise per cycle")
