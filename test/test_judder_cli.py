@@ -3,8 +3,7 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
-import sys
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -14,6 +13,7 @@ from rosbags.typesys import Stores, get_typestore
 from clutch_twin.bag.imu import IMU_TYPE, decode_imu_block, encode_imu_block, imu_size
 from clutch_twin.bag.messages import encode_joint_state, encode_temperature
 from clutch_twin.bag.writer import BagWriter
+from clutch_twin.cli import main
 from clutch_twin.physics.linings import load_linings
 from clutch_twin.physics.shoe_clutch import ShoeClutch
 
@@ -106,12 +106,25 @@ def test_reader_decodes_imu_topics_with_the_fast_path(synthetic_bag: Path) -> No
     assert td.fields["orientation_covariance"].shape == (len(ta), 9)
 
 
-def run_cli(*args: str) -> subprocess.CompletedProcess[str]:
-    return subprocess.run([sys.executable, "-m", "clutch_twin.cli", "analyze", "judder", *args],
-                          capture_output=True, text=True, cwd=REPO, timeout=300)
+@dataclass
+class Result:
+    returncode: int
+    stdout: str
+    stderr: str
 
 
-def test_analyze_judder_finds_three_cycles_with_their_indicators(synthetic_bag: Path,
+@pytest.fixture
+def run_cli(capsys):
+    """``clutch-twin analyze judder ARGS`` in this process (as the console script runs it)."""
+    def run(*args: str) -> Result:
+        capsys.readouterr()
+        rc = main(["analyze", "judder", *args])
+        out = capsys.readouterr()
+        return Result(rc, out.out, out.err)
+    return run
+
+
+def test_analyze_judder_finds_three_cycles_with_their_indicators(run_cli, synthetic_bag: Path,
                                                                  tmp_path: Path) -> None:
     proc = run_cli(str(synthetic_bag), "--json", "--lining", "7", "--plot", str(tmp_path / "p"),
                    "--plot-every", "2")
@@ -135,7 +148,7 @@ def test_analyze_judder_finds_three_cycles_with_their_indicators(synthetic_bag: 
     assert "cycle_002.png" not in files                # plotted: 1, every 2nd, the last
 
 
-def test_td_uses_the_study_definition_on_the_synthetic_cycle(synthetic_bag: Path) -> None:
+def test_td_uses_the_study_definition_on_the_synthetic_cycle(run_cli, synthetic_bag: Path) -> None:
     t, ws, wd, tq = synthetic_run(cycles=1)
     vx = 0.065 * (ws - wd)
     i = int(np.flatnonzero(vx >= 9.5)[0])
@@ -146,14 +159,14 @@ def test_td_uses_the_study_definition_on_the_synthetic_cycle(synthetic_bag: Path
     assert first["ts"] == pytest.approx(float(tq[:int(CYCLE / 1e-3)].max()), rel=1e-6)
 
 
-def test_several_bags_make_one_comparison(synthetic_bag: Path, tmp_path: Path) -> None:
+def test_several_bags_make_one_comparison(run_cli, synthetic_bag: Path, tmp_path: Path) -> None:
     proc = run_cli(str(synthetic_bag), str(synthetic_bag), "--plot", str(tmp_path / "c"))
     assert proc.returncode == 0, proc.stderr
     assert "mean Ts/Td" in proc.stdout
     assert (tmp_path / "c" / "comparison.png").is_file()
 
 
-def test_bag_without_truth_joint_states_exits_2_naming_the_topic(tmp_path: Path) -> None:
+def test_bag_without_truth_joint_states_exits_2_naming_the_topic(run_cli, tmp_path: Path) -> None:
     out = tmp_path / "empty"
     with BagWriter(out) as bag:
         h = bag.add_topic("/bench/sensors/temperature/drum", "sensor_msgs/msg/Temperature")
@@ -163,6 +176,6 @@ def test_bag_without_truth_joint_states_exits_2_naming_the_topic(tmp_path: Path)
     assert "truth/joint_states is not in the bag" in proc.stderr
 
 
-def test_unknown_lining_exits_2(synthetic_bag: Path) -> None:
+def test_unknown_lining_exits_2(run_cli, synthetic_bag: Path) -> None:
     proc = run_cli(str(synthetic_bag), "--lining", "42")
     assert proc.returncode == 2 and "linings.42: no such lining" in proc.stderr
