@@ -1,0 +1,180 @@
+"""Housing accelerometers of the centrifugal-clutch dynamometer (PHYSICS 1.3) [model ASSUMED].
+
+The study mounts two accelerometers on the clutch housing (PCB 352C68 vertical,
+352C22 horizontal) and stores them at 5120 Hz; it gives no housing data, so the
+signal model here is an assumption, chosen so that every line in the spectrum
+comes from the simulated dynamics (nothing is injected at a fixed frequency):
+
+* the housing seen by one sensor is a single-mode oscillator along the sensing
+  axis (modal mass ``housing_mass``, natural frequency ``natural_frequency``,
+  damping ratio ``damping_ratio``): ``m*x'' + c*x' + k*x = F(t)``;
+* the force on it is the bearing reaction of the drum's torsional motion,
+  ``J_drum*alpha_drum/mount_lever`` (``alpha_drum`` the drum's angular
+  acceleration: judder, the drum oscillating on the torsional compliance, shows
+  up here), plus the rotating unbalances of the spider and the drive shaft,
+  ``u*w**2*cos(theta + phase)`` (``u`` = mass x eccentricity; horizontal
+  sensors see the sine: ``phase`` = -90 deg);
+* the sensor reads the housing acceleration ``x''`` plus white noise,
+  clipped to its range (the saturation is counted, not silent).
+
+Sampling: :meth:`Accelerometer.advance` is called once per device period with
+the drum acceleration and the spider/drive speeds and angles at the end of the
+period; it produces the samples at ``sample_rate`` that fall in the period,
+with the forcing interpolated linearly across it, and steps the oscillator with
+its exact first-order-hold discretisation at ``1/sample_rate`` (exact for that
+piecewise-linear forcing).  Angles must be
+unwrapped (continuous shaft positions [rad]).
+"""
+from __future__ import annotations
+
+import math
+import zlib
+from dataclasses import dataclass
+
+import numpy as np
+
+from clutch_twin.physics.params import check_bounds, param
+
+__all__ = ["AccelerometerParams", "Accelerometer"]
+
+
+@dataclass
+class AccelerometerParams:
+    """One housing accelerometer (config section ``accelerometer.<name>``)."""
+
+    axis: str = param("vertical", "-", "sensing direction: vertical (sees cos of the unbalance "
+                      "angle) or horizontal (sin)", choices=("vertical", "horizontal"))
+    sample_rate: float = param(5120.0, "Hz", "stored sample rate (the study: 5120 Hz)", min=0.0,
+                               min_exclusive=True)
+    housing_mass: float = param(4.0, "kg", "modal mass of the housing along the axis [ASSUMED]",
+                                min=0.0, min_exclusive=True)
+    natural_frequency: float = param(320.0, "Hz", "housing mode along the axis [ASSUMED]",
+                                     min=0.0, min_exclusive=True)
+    damping_ratio: float = param(0.08, "-", "damping ratio of that mode [ASSUMED]", min=0.0)
+    mount_lever: float = param(0.12, "m", "lever of the drum's torsional reaction on the "
+                               "housing mount [ASSUMED]", min=0.0, min_exclusive=True)
+    drum_inertia: float = param(0.004, "kg*m^2", "drum inertia whose torsional acceleration "
+                                "loads the bearings", min=0.0)
+    spider_unbalance: float = param(2.0e-5, "kg*m", "spider/shoe unbalance m*e [ASSUMED]",
+                                    min=0.0)
+    drive_unbalance: float = param(1.0e-5, "kg*m", "drive-shaft unbalance m*e [ASSUMED]", min=0.0)
+    noise_sigma: float = param(0.02, "m/s^2", "white noise of the reading", min=0.0)
+    range: float = param(490.0, "m/s^2", "measuring range +-range (PCB 352C68: +-50 g)",
+                         min=0.0, min_exclusive=True)
+
+
+class Accelerometer:
+    """One accelerometer: housing oscillator + sensor; see the module doc.
+
+    Attributes: ``saturation_count``; ``t`` [s] the time of the last sample.
+    """
+
+    def __init__(self, params: AccelerometerParams, name: str = "accelerometer",
+                 seed: int = 0) -> None:
+        check_bounds(params)
+        p = params
+        self.params = p
+        self.name = name
+        self.dt = 1.0 / p.sample_rate
+        wn = 2.0 * math.pi * p.natural_frequency
+        self._k_over_m = wn * wn
+        self._c_over_m = 2.0 * p.damping_ratio * wn
+        a = np.array([[0.0, 1.0], [-self._k_over_m, -self._c_over_m]])
+        from scipy.linalg import expm
+        # first-order hold (force linear between samples, as it is interpolated):
+        # x[k+1] = Ad x[k] + G1 f[k] + G2 (f[k+1] - f[k])
+        big = np.zeros((4, 4))
+        big[:2, :2] = a * self.dt
+        big[1, 2] = self.dt / p.housing_mass
+        big[2, 3] = 1.0
+        e = expm(big)
+        self._ad = e[:2, :2]
+        self._g1 = e[:2, 2]
+        self._g2 = e[:2, 3]
+        self._x = np.zeros(2)
+        self._f_prev: float | None = None
+        self._phase = 0.0 if p.axis == "vertical" else -0.5 * math.pi
+        self._rng = np.random.default_rng(np.random.SeedSequence([seed, zlib.crc32(name.encode())]))
+        self._prev: tuple[float, float, float, float, float, float] | None = None
+        self._next_sample = 0.0
+        self.t = 0.0
+        self.saturation_count = 0
+        self._buf = np.zeros(0)
+        self._buf_i = 0
+
+    def force(self, alpha_drum: float, w_spider: float, th_spider: float, w_drive: float,
+              th_drive: float) -> float:
+        """Force on the housing mode [N] (see module doc)."""
+        p = self.params
+        return (p.drum_inertia * alpha_drum / p.mount_lever
+                + p.spider_unbalance * w_spider ** 2 * math.cos(th_spider + self._phase)
+                + p.drive_unbalance * w_drive ** 2 * math.cos(th_drive + self._phase))
+
+    def advance(self, t: float, alpha_drum: float, w_spider: float, th_spider: float,
+                w_drive: float, th_drive: float) -> tuple[np.ndarray, np.ndarray]:
+        """Samples ``(times [s], readings [m/s^2])`` in ``(t_prev, t]`` for the state at ``t``.
+
+        The first call only sets the starting state (no samples before it).
+        """
+        now = (t, alpha_drum, w_spider, th_spider, w_drive, th_drive)
+        prev = self._prev
+        self._prev = now
+        if prev is None:
+            self._next_sample = t
+            self.t = t
+            return np.zeros(0), np.zeros(0)
+        t0 = prev[0]
+        span = t - t0
+        times = []
+        while self._next_sample <= t + 1e-12:
+            times.append(self._next_sample)
+            self._next_sample += self.dt
+        if not times or span <= 0.0:
+            return np.zeros(0), np.zeros(0)
+        p = self.params
+        (a00, a01), (a10, a11) = self._ad.tolist()
+        g10, g11 = self._g1.tolist()
+        g20, g21 = self._g2.tolist()
+        fp = self._f_prev
+        x0, x1 = float(self._x[0]), float(self._x[1])
+        inv_m, km, cm = 1.0 / p.housing_mass, self._k_over_m, self._c_over_m
+        jl = p.drum_inertia / p.mount_lever
+        us, ud, ph = p.spider_unbalance, p.drive_unbalance, self._phase
+        _, al0, ws0, ts0, wd0, td0 = prev
+        _, al1, ws1, ts1, wd1, td1 = now
+        cos = math.cos
+        out = []
+        for ti in times:
+            f = (ti - t0) / span
+            ws = ws0 + (ws1 - ws0) * f
+            wd = wd0 + (wd1 - wd0) * f
+            force = (jl * (al0 + (al1 - al0) * f)
+                     + us * ws * ws * cos(ts0 + (ts1 - ts0) * f + ph)
+                     + ud * wd * wd * cos(td0 + (td1 - td0) * f + ph))
+            if fp is not None:
+                df = force - fp
+                x0, x1 = (a00 * x0 + a01 * x1 + g10 * fp + g20 * df,
+                          a10 * x0 + a11 * x1 + g11 * fp + g21 * df)
+            out.append(force * inv_m - km * x0 - cm * x1)
+            fp = force
+        self._x = np.array([x0, x1])
+        self._f_prev = fp
+        self.t = times[-1]
+        ts = np.array(times)
+        acc = np.array(out)
+        if p.noise_sigma > 0.0:
+            acc += p.noise_sigma * self._noise(len(acc))
+        over = np.abs(acc) > p.range
+        if over.any():
+            self.saturation_count += int(over.sum())
+            acc = np.clip(acc, -p.range, p.range)
+        return ts, acc
+
+    def _noise(self, n: int) -> np.ndarray:
+        """``n`` standard normals from a pre-drawn block (same seed and name: same noise)."""
+        if self._buf_i + n > len(self._buf):
+            self._buf = self._rng.standard_normal(max(4096, n))
+            self._buf_i = 0
+        out = self._buf[self._buf_i:self._buf_i + n]
+        self._buf_i += n
+        return out

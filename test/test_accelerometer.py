@@ -1,0 +1,82 @@
+"""Housing accelerometer model (clutch_twin.physics.accelerometer)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from clutch_twin.analysis.judder_indicators import spectrum
+from clutch_twin.physics.accelerometer import Accelerometer, AccelerometerParams
+
+
+def drive(acc: Accelerometer, seconds: float, alpha, w_spider: float = 0.0,
+          w_drive: float = 0.0, period: float = 1e-3):
+    ts, xs = [], []
+    for k in range(int(round(seconds / period)) + 1):
+        t = k * period
+        a, b = acc.advance(t, alpha(t), w_spider, w_spider * t, w_drive, w_drive * t)
+        ts.append(a)
+        xs.append(b)
+    return np.concatenate(ts), np.concatenate(xs)
+
+
+def test_samples_at_5120_hz_whatever_the_device_period() -> None:
+    for period in (1e-3, 0.5e-3, 1.25e-3):
+        acc = Accelerometer(AccelerometerParams(noise_sigma=0.0))
+        t, _ = drive(acc, 1.0, lambda t: 0.0, period=period)
+        assert np.allclose(np.diff(t), 1.0 / 5120.0)
+        assert len(t) == 5121
+
+
+@pytest.mark.parametrize("period", [1e-3, 1e-4])
+def test_drum_torsional_oscillation_appears_at_its_frequency(period: float) -> None:
+    # the drum oscillating at 143 Hz (judder) is the only excitation: the spectrum peaks there
+    p = AccelerometerParams(noise_sigma=0.0)
+    acc = Accelerometer(p)
+    amp = 300.0                                       # rad/s^2
+    t, x = drive(acc, 2.0, lambda t: amp * math.sin(2 * math.pi * 143.0 * t), period=period)
+    f, a = spectrum(x[len(x) // 2:], 5120.0)
+    assert f[np.argmax(a)] == pytest.approx(143.0, abs=2.5)
+    # steady amplitude = force/m times the oscillator's acceleration gain at 143 Hz
+    r = 143.0 / p.natural_frequency
+    gain = r ** 2 / math.sqrt((1 - r ** 2) ** 2 + (2 * p.damping_ratio * r) ** 2)
+    # linear interpolation of the forcing between device periods: factor sinc^2(f*period)
+    hold = (math.sin(math.pi * 143.0 * period) / (math.pi * 143.0 * period)) ** 2
+    expected = p.drum_inertia * amp / p.mount_lever / p.housing_mass * gain * hold
+    # amplitude of the 143 Hz component (least squares; the device period adds weak
+    # interpolation images near 1/period +- 143 Hz, outside the analysed band)
+    tt, xx = t[len(t) // 2:], x[len(x) // 2:]
+    basis = np.column_stack((np.sin(2 * math.pi * 143.0 * tt), np.cos(2 * math.pi * 143.0 * tt)))
+    coef = np.linalg.lstsq(basis, xx, rcond=None)[0]
+    # 2 %: the 5120 Hz first-order hold attenuates the oscillator's state by sinc^2(143/5120)
+    # = 0.9974, and the reading subtracts that state from the direct term F/m (5x larger)
+    assert math.hypot(*coef) == pytest.approx(expected, rel=0.02)
+
+
+def test_unbalance_shows_the_rotation_frequency_in_phase_quadrature() -> None:
+    w = 2 * math.pi * 27.0                            # spider at 1620 r/min
+    out = {}
+    for axis in ("vertical", "horizontal"):
+        acc = Accelerometer(AccelerometerParams(axis=axis, noise_sigma=0.0, drive_unbalance=0.0))
+        t, x = drive(acc, 2.0, lambda t: 0.0, w_spider=w)
+        f, a = spectrum(x[len(x) // 2:], 5120.0, segment=1.0)
+        assert f[np.argmax(a)] == pytest.approx(27.0, abs=1.0)
+        out[axis] = x[len(x) // 2:]
+    corr = np.corrcoef(out["vertical"], out["horizontal"])[0, 1]
+    assert abs(corr) < 0.1                            # cos vs sin
+
+
+def test_saturation_is_counted_and_clipped() -> None:
+    acc = Accelerometer(AccelerometerParams(noise_sigma=0.0, range=1.0))
+    _, x = drive(acc, 0.2, lambda t: 5e4 * math.sin(2 * math.pi * 300.0 * t))
+    assert acc.saturation_count > 0 and np.abs(x).max() == 1.0
+
+
+def test_same_seed_same_noise() -> None:
+    runs = []
+    for _ in range(2):
+        acc = Accelerometer(AccelerometerParams(), name="vertical", seed=3)
+        runs.append(drive(acc, 0.1, lambda t: 0.0)[1])
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert runs[0].std() == pytest.approx(0.02, rel=0.2)
