@@ -30,7 +30,9 @@ value [Pa]}``; ``temperature_below``/``temperature_above`` ``{pack, value
 [°C]}``; ``speed_below``/``speed_above`` ``{shaft: input|output, value
 [rad/s]}`` compare ``|speed|``.  ``below`` is ``<``, ``above`` is ``>``.
 ``hold`` [s] asks the condition to stay true that long without interruption.
-A step without ``wait`` advances at once.
+A step without ``wait`` advances at once.  ``{repeat: N, name: cycle, steps: [...]}``
+in a step list stands for its steps N times (expanded when the program is read;
+the step names get `` [cycle i/N]``); blocks may nest.
 
 Validation is strict: unknown keys, wrong types, negative times, valve values
 outside [0, 1], unknown packs and empty programs raise :class:`ProgramError`
@@ -278,8 +280,32 @@ class _Parser:
             raise self.error("steps", f"expected a list of steps, got {_show(steps_data)}")
         if not steps_data:
             raise self.error("steps", "a program needs at least one step")
-        steps = tuple(self.step(s, f"steps[{i}]", i) for i, s in enumerate(steps_data))
+        steps = tuple(self.steps(steps_data, "steps"))
         return Program(name, description, limits, steps, self.file)
+
+    def steps(self, items: list[Any], key: str, suffix: str = "") -> list[Step]:
+        """Steps of a list, ``repeat`` blocks expanded in place (names get ``[i/N]``)."""
+        out: list[Step] = []
+        for i, item in enumerate(items):
+            ikey = f"{key}[{i}]"
+            if isinstance(item, dict) and "repeat" in item:
+                d = self.mapping(item, ikey, ("repeat", "name", "steps"),
+                                 required=("repeat", "steps"))
+                count = d["repeat"]
+                if isinstance(count, bool) or not isinstance(count, int) or count < 1:
+                    raise self.error(self.join(ikey, "repeat"),
+                                     f"expected a whole number >= 1, got {_show(count)}")
+                body = d["steps"]
+                bkey = self.join(ikey, "steps")
+                if not isinstance(body, list) or not body:
+                    raise self.error(bkey, "expected a non-empty list of steps")
+                label = self.string(d.get("name", "repeat"), self.join(ikey, "name"))
+                for n in range(count):
+                    out.extend(self.steps(body, bkey, f"{suffix} [{label} {n + 1}/{count}]"))
+                continue
+            step = self.step(item, ikey, len(out))
+            out.append(Step(step.name + suffix, step.set, step.wait) if suffix else step)
+        return out
 
     def limits(self, data: Any, key: str) -> Limits:
         d = self.mapping(data, key, ("max_plate_temperature", "max_slip_time", "lock_threshold"))
