@@ -7,6 +7,11 @@ from __future__ import annotations
 
 from .base import ElementError, FrictionElement
 from .registry import FRICTION_TYPES, register
-from . import brake, msl, wet_pack  # noqa: F401,E402 - registers the types
+import importlib as _importlib
+import pkgutil as _pkgutil
+
+for _mod in _pkgutil.iter_modules(__path__):   # every type module registers itself
+    if _mod.name not in ("base", "registry"):
+        _importlib.import_module(f"{__name__}.{_mod.name}")
 
 __all__ = ["ElementError", "FrictionElement", "FRICTION_TYPES", "register"]
