@@ -24,6 +24,9 @@ def _run(args: argparse.Namespace) -> int:
     from .bench.config_model import load_bench_config
     from .bench.runner import run_program
     from .programs.schema import load_program
+    from .bench.centrifugal import is_centrifugal, run_cli as run_centrifugal
+    if is_centrifugal(args.config):
+        return run_centrifugal(args)
 
     cfg = load_bench_config(args.config, args.set or [])
     program = load_program(args.program, cfg.packs)

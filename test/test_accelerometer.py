@@ -18,7 +18,8 @@ def drive(acc: Accelerometer, seconds: float, alpha, w_spider: float = 0.0,
         a, b = acc.advance(t, alpha(t), w_spider, w_spider * t, w_drive, w_drive * t)
         ts.append(a)
         xs.append(b)
-    return np.concatenate(ts), np.concatenate(xs)
+    a, b = acc.flush()
+    return np.concatenate(ts + [a]), np.concatenate(xs + [b])
 
 
 def test_samples_at_5120_hz_whatever_the_device_period() -> None:

@@ -178,6 +178,14 @@ def load_context(bag: Path, lining: int | None, linings_file: Path | None,
             if "judder_damping" in sec:
                 damp = sec["judder_damping"]
                 break
+        drum = next((sec.get("b") for sec in _sections(doc) if sec.get("type") == "shoe_clutch"),
+                    None)
+        if damp is None and drum is not None:
+            # the torsional damping of the spring on the drum (the dyno's compliance)
+            for sec in _sections(doc):
+                if sec.get("type") == "spring" and drum in (sec.get("a"), sec.get("b")):
+                    damp = float(sec.get("d", 0.0))
+                    break
     if lining is not None:
         code = lining
     try:
@@ -280,8 +288,13 @@ def analyze_cycle(ctx: Context, sig: Signals, i0: int, i1: int, number: int,
                                 opts.lock_velocity)
     tt = J.ts_td(t, torque, vx, td_velocity=opts.td_velocity, window=opts.td_window,
                  lock_velocity=opts.lock_velocity)
-    slope, icpt, npts = J.friction_slope(vx, mu, v_max=opts.fit_velocity)
-    low = np.isfinite(mu) & (np.abs(vx) <= opts.fit_velocity)
+    # the fit uses the engagement (up to full engagement), not the release after it
+    engaging = np.ones(len(t), bool)
+    if math.isfinite(tt.lock_time):
+        engaging = t <= tt.lock_time
+    mu_fit = np.where(engaging, mu, np.nan)
+    slope, icpt, npts = J.friction_slope(vx, mu_fit, v_max=opts.fit_velocity)
+    low = np.isfinite(mu_fit) & (np.abs(vx) <= opts.fit_velocity)
     fn_low = float(np.nanmean(fn[low])) if low.any() else float(np.nanmean(fn)) \
         if np.isfinite(fn).any() else math.nan
     crit, unstable = J.negative_damping(slope, ctx.damping / r ** 2, fn_low)
@@ -290,7 +303,7 @@ def analyze_cycle(ctx: Context, sig: Signals, i0: int, i1: int, number: int,
     mu_mean = float(np.nanmean(mu)) if np.isfinite(mu).any() else math.nan
     vc = float(J.critical_velocity(mu_mean, e_r, lin.lam, c_d))
     pn = J.pressure_undulation(vx, p_mean, mu, e_r, lin.delta, lin.lam, c_d)
-    pn_max, pn_t = J.max_with_time(t - t[0], pn)
+    pn_max, pn_t = J.max_with_time(t - t[0], np.where(engaging, pn, np.nan))
     q = lib.heat_partition(code) * np.nan_to_num(mu * np.abs(vx) * p_mean)
     dt = float(np.median(np.diff(t))) if len(t) > 1 else 1e-3
     mat = lin.material

@@ -148,3 +148,32 @@ def bench_topics(packs: Sequence[str]) -> list[TopicSpec]:
         TopicSpec("/clock", CLOCK_TYPE, None, "clock",
                   "simulated time, only in sim-time mode"),
     ]
+
+
+IMU_TYPE = "sensor_msgs/msg/Imu"
+
+
+def centrifugal_topics(clutch: str, accelerometers: Sequence[str]) -> list[TopicSpec]:
+    """Topics of the centrifugal-clutch dynamometer (README "Centrifugal-clutch dynamometer")."""
+    return [
+        TopicSpec("motor/speed_command", FLOAT64_TYPE, None, "command",
+                  "drive-motor speed set-point [rad/s]"),
+        TopicSpec("load_motor/torque_command", FLOAT64_TYPE, None, "command",
+                  "load-motor absorbed torque [N m] (>= 0, opposes rotation)"),
+        TopicSpec("truth/joint_states", JOINT_STATE_TYPE, 1000.0, "truth",
+                  f"every inertia of the network, then {clutch} (velocity = slip spider - drum "
+                  "[rad/s], effort = friction torque [N m])"),
+        TopicSpec(f"truth/temperature/{clutch}", TEMPERATURE_TYPE, 100.0, "truth",
+                  "true drum temperature [degC]"),
+        TopicSpec("sensors/tachometers", JOINT_STATE_TYPE, 1000.0, "sensor",
+                  "drive, spider (clutch) and drum tachometers: velocity [rad/s]"),
+        TopicSpec("sensors/torque_speed/load", JOINT_STATE_TYPE, 1000.0, "sensor",
+                  "load shaft: load tachometer (velocity) [rad/s] and torque meter (effort) [N m]"),
+        TopicSpec("sensors/temperature/drum", TEMPERATURE_TYPE, 10.0, "sensor",
+                  "infrared thermometer on the drum [degC]"),
+        *[TopicSpec(f"sensors/acceleration/{a}", IMU_TYPE, 5120.0, "sensor",
+                    f"housing accelerometer {a}: linear_acceleration.z of its own frame [m/s^2]")
+          for a in accelerometers],
+        TopicSpec("controller/status", STATUS_TYPE, 10.0, "status",
+                  "program name, step, state and reason; on change and at 10 Hz"),
+    ]

@@ -19,10 +19,12 @@ comes from the simulated dynamics (nothing is injected at a fixed frequency):
 
 Sampling: :meth:`Accelerometer.advance` is called once per device period with
 the drum acceleration and the spider/drive speeds and angles at the end of the
-period; it produces the samples at ``sample_rate`` that fall in the period,
-with the forcing interpolated linearly across it, and steps the oscillator with
-its exact first-order-hold discretisation at ``1/sample_rate`` (exact for that
-piecewise-linear forcing).  Angles must be
+period; the samples at ``sample_rate`` are produced in batches of periods
+(:meth:`~Accelerometer.flush` at the end), with the forcing interpolated
+linearly between the periods, through the oscillator's exact first-order-hold
+discretisation at ``1/sample_rate`` (exact for that piecewise-linear forcing),
+written as one linear filter (``scipy.signal.lfilter``, state kept between
+batches).  Angles must be
 unwrapped (continuous shaft positions [rad]).
 """
 from __future__ import annotations
@@ -32,10 +34,13 @@ import zlib
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.signal import lfilter
 
 from clutch_twin.physics.params import check_bounds, param
 
 __all__ = ["AccelerometerParams", "Accelerometer"]
+
+_EMPTY = np.zeros(0)
 
 
 @dataclass
@@ -91,12 +96,20 @@ class Accelerometer:
         self._ad = e[:2, :2]
         self._g1 = e[:2, 2]
         self._g2 = e[:2, 3]
-        self._x = np.zeros(2)
-        self._f_prev: float | None = None
+        # as one LTI filter from the force samples f[k] to the reading y[k] = x''(t_k):
+        # z = x - G2 f  ->  z[k+1] = Ad z + (Ad G2 + G1 - G2) f,  y = -C z + (1/m - C G2) f
+        c = np.array([self._k_over_m, self._c_over_m])
+        bz = self._ad @ self._g2 + self._g1 - self._g2
+        from scipy.signal import ss2tf
+        num, den = ss2tf(self._ad, bz.reshape(2, 1), -c.reshape(1, 2),
+                         np.array([[1.0 / p.housing_mass - c @ self._g2]]))
+        self._b, self._a = num[0], den
+        self._zi = np.zeros(max(len(self._a), len(self._b)) - 1)
+        self._queue: list[tuple[float, ...]] = []
+        self._next_sample: float | None = None
+        self.batch = 50
         self._phase = 0.0 if p.axis == "vertical" else -0.5 * math.pi
         self._rng = np.random.default_rng(np.random.SeedSequence([seed, zlib.crc32(name.encode())]))
-        self._prev: tuple[float, float, float, float, float, float] | None = None
-        self._next_sample = 0.0
         self.t = 0.0
         self.saturation_count = 0
         self._buf = np.zeros(0)
@@ -112,58 +125,45 @@ class Accelerometer:
 
     def advance(self, t: float, alpha_drum: float, w_spider: float, th_spider: float,
                 w_drive: float, th_drive: float) -> tuple[np.ndarray, np.ndarray]:
-        """Samples ``(times [s], readings [m/s^2])`` in ``(t_prev, t]`` for the state at ``t``.
+        """Queue the state at ``t``; returns ``(times [s], readings [m/s^2])`` when a batch is due.
 
-        The first call only sets the starting state (no samples before it).
+        Samples in ``(t_prev, t]`` are produced in batches of ``batch`` device
+        periods (vectorised); :meth:`flush` returns what is still queued.  The
+        first call only sets the starting state.
         """
-        now = (t, alpha_drum, w_spider, th_spider, w_drive, th_drive)
-        prev = self._prev
-        self._prev = now
-        if prev is None:
-            self._next_sample = t
-            self.t = t
-            return np.zeros(0), np.zeros(0)
-        t0 = prev[0]
-        span = t - t0
-        times = []
-        while self._next_sample <= t + 1e-12:
-            times.append(self._next_sample)
-            self._next_sample += self.dt
-        if not times or span <= 0.0:
-            return np.zeros(0), np.zeros(0)
+        self._queue.append((t, alpha_drum, w_spider, th_spider, w_drive, th_drive))
+        if len(self._queue) > self.batch:
+            return self.flush()
+        return _EMPTY, _EMPTY
+
+    def flush(self) -> tuple[np.ndarray, np.ndarray]:
+        """Samples of every queued period (see :meth:`advance`)."""
+        q = self._queue
+        if len(q) < 2:
+            if q and self._next_sample is None:
+                self._next_sample = q[0][0]
+            return _EMPTY, _EMPTY
+        arr = np.array(q)
+        self._queue = [q[-1]]
+        t0, t1 = arr[0, 0], arr[-1, 0]
+        if self._next_sample is None:
+            self._next_sample = t0
+        n = int(math.floor((t1 - self._next_sample) / self.dt + 1e-9)) + 1
+        if n <= 0:
+            return _EMPTY, _EMPTY
+        ts = self._next_sample + self.dt * np.arange(n)
+        self._next_sample = float(ts[-1] + self.dt)
+        tp = arr[:, 0]
         p = self.params
-        (a00, a01), (a10, a11) = self._ad.tolist()
-        g10, g11 = self._g1.tolist()
-        g20, g21 = self._g2.tolist()
-        fp = self._f_prev
-        x0, x1 = float(self._x[0]), float(self._x[1])
-        inv_m, km, cm = 1.0 / p.housing_mass, self._k_over_m, self._c_over_m
-        jl = p.drum_inertia / p.mount_lever
-        us, ud, ph = p.spider_unbalance, p.drive_unbalance, self._phase
-        _, al0, ws0, ts0, wd0, td0 = prev
-        _, al1, ws1, ts1, wd1, td1 = now
-        cos = math.cos
-        out = []
-        for ti in times:
-            f = (ti - t0) / span
-            ws = ws0 + (ws1 - ws0) * f
-            wd = wd0 + (wd1 - wd0) * f
-            force = (jl * (al0 + (al1 - al0) * f)
-                     + us * ws * ws * cos(ts0 + (ts1 - ts0) * f + ph)
-                     + ud * wd * wd * cos(td0 + (td1 - td0) * f + ph))
-            if fp is not None:
-                df = force - fp
-                x0, x1 = (a00 * x0 + a01 * x1 + g10 * fp + g20 * df,
-                          a10 * x0 + a11 * x1 + g11 * fp + g21 * df)
-            out.append(force * inv_m - km * x0 - cm * x1)
-            fp = force
-        self._x = np.array([x0, x1])
-        self._f_prev = fp
-        self.t = times[-1]
-        ts = np.array(times)
-        acc = np.array(out)
+        force = (p.drum_inertia / p.mount_lever * np.interp(ts, tp, arr[:, 1])
+                 + p.spider_unbalance * np.interp(ts, tp, arr[:, 2]) ** 2
+                 * np.cos(np.interp(ts, tp, arr[:, 3]) + self._phase)
+                 + p.drive_unbalance * np.interp(ts, tp, arr[:, 4]) ** 2
+                 * np.cos(np.interp(ts, tp, arr[:, 5]) + self._phase))
+        acc, self._zi = lfilter(self._b, self._a, force, zi=self._zi)
+        self.t = float(ts[-1])
         if p.noise_sigma > 0.0:
-            acc += p.noise_sigma * self._noise(len(acc))
+            acc = acc + p.noise_sigma * self._noise(len(acc))
         over = np.abs(acc) > p.range
         if over.any():
             self.saturation_count += int(over.sum())

@@ -64,22 +64,25 @@ class Commands:
 
     ``valve`` per pack [-] (0 drained .. 1 full line pressure),
     ``motor_speed`` [rad/s], ``motor_torque_limit`` [N·m] (``None``: never
-    set), ``brake_current`` [A].
+    set), ``brake_current`` [A], ``load_motor_torque`` [N·m] (dynamometer load
+    motor; ``None``: never set).
     """
 
     valve: dict[str, float]
     motor_speed: float = 0.0
     motor_torque_limit: float | None = None
     brake_current: float = 0.0
+    load_motor_torque: float | None = None
 
     def copy(self) -> Commands:
-        return Commands(dict(self.valve), self.motor_speed, self.motor_torque_limit, self.brake_current)
+        return Commands(dict(self.valve), self.motor_speed, self.motor_torque_limit, self.brake_current,
+                        self.load_motor_torque)
 
 
 def safe_commands(commands: Commands) -> Commands:
     """The safe state: every valve 0, motor speed 0, torque limit and brake current kept."""
     return Commands({k: 0.0 for k in commands.valve}, 0.0, commands.motor_torque_limit,
-                    commands.brake_current)
+                    commands.brake_current, commands.load_motor_torque)
 
 
 @dataclass
@@ -176,6 +179,8 @@ class ProgramExecutor:
         self._valve = {k: _Channel(init.valve.get(k, 0.0), init.valve.get(k, 0.0)) for k in self.packs}
         self._motor = _Channel(init.motor_speed, init.motor_speed)
         self._brake = _Channel(init.brake_current, init.brake_current)
+        load0 = init.load_motor_torque
+        self._load = _Channel(load0, load0) if load0 is not None else None
         self._torque_limit = init.motor_torque_limit
         self._commands = self._evaluate(0.0)
         self._state = IDLE
@@ -250,13 +255,16 @@ class ProgramExecutor:
             ch.hold(0.0)
         self._motor.hold(0.0)
         self._brake.hold(self._commands.brake_current)
+        if self._load is not None:
+            self._load.hold(self._commands.load_motor_torque)
         self._set_status(ABORTED, reason, t)
 
     # ------------------------------------------------------------------ internals
 
     def _evaluate(self, t: float) -> Commands:
         return Commands({k: ch.value(t) for k, ch in self._valve.items()},
-                        self._motor.value(t), self._torque_limit, self._brake.value(t))
+                        self._motor.value(t), self._torque_limit, self._brake.value(t),
+                        self._load.value(t) if self._load is not None else None)
 
     def _set_status(self, state: str, reason: str, t: float) -> None:
         self._state = state
@@ -277,6 +285,11 @@ class ProgramExecutor:
             self._motor.set(s.motor_speed, t)
         if s.brake_current is not None:
             self._brake.set(s.brake_current, t)
+        if s.load_motor_torque is not None:
+            if self._load is None:
+                start = s.load_motor_torque if isinstance(s.load_motor_torque, float) else 0.0
+                self._load = _Channel(start, start)
+            self._load.set(s.load_motor_torque, t)
         if s.motor_torque_limit is not None:
             self._torque_limit = s.motor_torque_limit
         self._set_status(RUNNING, "", t)
@@ -290,6 +303,8 @@ class ProgramExecutor:
             ch.hold(final.valve[k])
         self._motor.hold(final.motor_speed)
         self._brake.hold(final.brake_current)
+        if self._load is not None:
+            self._load.hold(final.load_motor_torque)
         self._commands = final
         self._set_status(DONE, "", t)
 

@@ -15,6 +15,7 @@ A program is a named sequence of steps run by
           motor_speed: 230.38     # rad/s, or {ramp_to: v, duration: s}
           motor_torque_limit: 2000  # N·m
           brake_current: 0.14     # A, or {ramp_to: v, duration: s}
+          load_motor_torque: 2.2  # N·m absorbed (dynamometer load motor), or a ramp
           valve: {k1: 0}          # per pack, 0 (drained) .. 1, or a ramp
         wait: {time: 3.0}         # s
       - name: engage
@@ -88,6 +89,7 @@ class StepCommands:
     motor_speed: Setpoint | None = None
     motor_torque_limit: float | None = None
     brake_current: Setpoint | None = None
+    load_motor_torque: Setpoint | None = None
 
 
 # condition name -> (quantity, above, subject key, unit)
@@ -339,7 +341,8 @@ class _Parser:
         return self.number(value, key, unit, lo=lo, hi=hi)
 
     def commands(self, data: Any, key: str) -> StepCommands:
-        d = self.mapping(data, key, ("valve", "motor_speed", "motor_torque_limit", "brake_current"))
+        d = self.mapping(data, key, ("valve", "motor_speed", "motor_torque_limit", "brake_current",
+                                     "load_motor_torque"))
         valve: dict[str, Setpoint] = {}
         if "valve" in d:
             vkey = self.join(key, "valve")
@@ -357,7 +360,9 @@ class _Parser:
                         if "motor_torque_limit" in d else None)
         brake = (self.setpoint(d["brake_current"], self.join(key, "brake_current"), "A", lo=0.0)
                  if "brake_current" in d else None)
-        return StepCommands(valve, motor_speed, torque_limit, brake)
+        load = (self.setpoint(d["load_motor_torque"], self.join(key, "load_motor_torque"), "N·m",
+                              lo=0.0) if "load_motor_torque" in d else None)
+        return StepCommands(valve, motor_speed, torque_limit, brake, load)
 
     def wait(self, data: Any, key: str) -> Wait:
         d = self.mapping(data, key, ("time", "until", "timeout", "on_timeout"))

@@ -106,7 +106,10 @@ class ShoeClutchElement(FrictionElement):
     truth_joint = True
     Sections = {"thermal": ShoeThermalParams}
     FN = "max(0.0, cg * wa * wa - ms)"
-    MU = "sen(wr)"
+    # lining law mu_inf + A(T)*exp(-r|wr|/v_s) (A in the mutable st[0], set from the lining
+    # temperature after every period) times the self-energising factor of the slip direction
+    MU = ("(mi + st[0] * exp(-abs(wr) * inv)) * an"
+          " / (an - (fr if wr <= 0.0 else -fr) * (mi + st[0] * exp(-abs(wr) * inv)))")
     TORQUE = "tq * fn * mu"
     CAPACITY = "peak * tq * fn * mu0"
 
@@ -127,6 +130,7 @@ class ShoeClutchElement(FrictionElement):
         self.lining_temperature = th.initial_temperature
         self.heat_in = 0.0
         self.lining_law.temperature = self.lining_temperature
+        self._amplitude = [self.lining_law.amplitude()]
         s = self.shoe
         self._an, self._fr = s._a_inn, s.i_fr
         super().__init__(name, params, a, b, 1.0)
@@ -134,8 +138,10 @@ class ShoeClutchElement(FrictionElement):
     # ------------------------------------------------------------ expressions
     def constants(self) -> dict[str, Any]:
         s = self.shoe
+        law = self.lining_law
         return {"cg": s.centrifugal_gain, "ms": s.spring_moment, "tq": s._t_gain / s._a_inn,
-                "peak": self.params.peak, "sen": self.effective_mu}
+                "peak": self.params.peak, "mi": law.mu_inf, "inv": law.radius / law.v_s,
+                "an": s._a_inn, "fr": s.i_fr, "st": self._amplitude}
 
     def effective_mu(self, wr: float) -> float:
         """Lining mu at slip ``wr`` [rad/s] times the self-energising factor of its direction."""
@@ -163,6 +169,7 @@ class ShoeClutchElement(FrictionElement):
                                          + self.rw * p) / (cs + hs)
         self.heat_in += p * period
         self.lining_law.temperature = self.lining_temperature
+        self._amplitude[0] = self.lining_law.amplitude()
 
     def torque(self, wa: float, wr: float) -> float:
         """Sliding torque magnitude [N*m] at spider speed ``wa`` and slip ``wr`` (slow path)."""

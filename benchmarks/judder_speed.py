@@ -1,0 +1,64 @@
+"""Speed of the centrifugal-clutch dyno and of ``analyze judder`` (issue 12 goals).
+
+Prints: one cycle in-process with the full bag (accelerometers at 5120 Hz included):
+real-time factor (goal >= 10); the 100-cycle judder_100 program without accelerometer
+recording: wall time (goal < 5 min); ``analyze judder`` on that bag: wall time (goal < 30 s).
+Wall and CPU (process) times are both printed: the machine may be shared.
+
+    PYTHONPATH=. python benchmarks/judder_speed.py [--skip-100]
+"""
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from clutch_twin.bench.centrifugal import load_dyno_config, run_dyno  # noqa: E402
+from clutch_twin.cli import main  # noqa: E402
+from clutch_twin.programs.schema import load_program  # noqa: E402
+
+CONFIG = REPO / "config" / "centrifugal_dyno.yaml"
+
+
+def timed(fn):
+    w0, c0 = time.perf_counter(), time.process_time()
+    out = fn()
+    return out, time.perf_counter() - w0, time.process_time() - c0
+
+
+def main_() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--skip-100", action="store_true")
+    args = ap.parse_args()
+    tmp = Path(tempfile.mkdtemp(prefix="judder_speed_"))
+    text = (REPO / "config" / "programs" / "judder_3.yaml").read_text()
+    one = tmp / "judder_1.yaml"
+    one.write_text(re.sub(r"repeat: 3", "repeat: 1", text).replace("name: judder_3", "name: judder_1"))
+    cfg = load_dyno_config(CONFIG)
+    res, wall, cpu = timed(lambda: run_dyno(cfg, load_program(one, []), tmp / "one"))
+    sim = res["duration"]
+    print(f"one cycle, full bag ({res['messages']} messages, accelerometers at 5120 Hz): "
+          f"{sim:.1f} s simulated in {wall:.2f} s wall / {cpu:.2f} s CPU -> RTF {sim / wall:.1f} "
+          f"(wall), {sim / cpu:.1f} (CPU)")
+    if args.skip_100:
+        return
+    cfg = load_dyno_config(CONFIG, ["drive_motor.record_accelerometers=false"])
+    prog = load_program(REPO / "config" / "programs" / "judder_100.yaml", [])
+    res, wall, cpu = timed(lambda: run_dyno(cfg, prog, tmp / "hundred"))
+    print(f"100 cycles without accelerometers: {res['duration']:.0f} s simulated in {wall:.1f} s "
+          f"wall / {cpu:.1f} s CPU (RTF {res['duration'] / wall:.1f}); {res['messages']} messages; "
+          f"drum {res['final_drum_temperature']:.1f} degC at the end")
+    (tmp / "hundred" / "clutch_twin_config.yaml").write_text(cfg.params.to_yaml())
+    rc, wall, cpu = timed(lambda: main(["analyze", "judder", str(tmp / "hundred"), "--json"]))
+    print(f"analyze judder on the 100-cycle bag: {wall:.1f} s wall / {cpu:.1f} s CPU (exit {rc})",
+          file=sys.stderr)
+
+
+if __name__ == "__main__":
+    main_()

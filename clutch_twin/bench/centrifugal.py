@@ -1,0 +1,435 @@
+"""The centrifugal-clutch dynamometer in one process (DESIGN §1, PHYSICS 1.3, 2.12, 3.4).
+
+The bench is its params file (``config/centrifugal_dyno.yaml``): the driveline
+network in ``clutch_plant`` (drive motor -> CVT reduction -> spider with the shoe
+clutch -> drum -> torsional compliance -> load motor), the speed-controlled
+``drive_motor`` (its torque on channel ``motor_torque``), the torque-controlled
+``load_motor`` (channel ``load_torque``), the torque meter and tachometers
+(``torque_speed_sensor``: ``output_at`` is the load shaft), the IR thermometer on
+the drum (``temperature_sensor``) and the ``accelerometer.<name>`` sections.
+The common section has ``bench: centrifugal_dyno`` and no ``packs``.
+
+Devices step at the device period (1 ms) in the order drive motor -> load motor
+-> plant (0.1 ms substeps) -> sensors -> accelerometers, with the program's
+commands in force (``motor_speed`` [rad/s of the drive motor],
+``load_motor_torque`` [N*m absorbed]).  The executor sees the drive
+tachometer as the input speed and the drum tachometer as the output speed.
+
+Topics written (relative to ``/bench``; :func:`clutch_twin.bag.topics.centrifugal_topics`):
+``truth/joint_states`` (inertias, then the clutch joint: velocity = slip, effort =
+friction torque), ``truth/temperature/<clutch>`` (drum), ``sensors/tachometers``
+(JointState drive/spider/drum speeds), ``sensors/torque_speed/load`` (load speed,
+torque meter), ``sensors/temperature/drum`` (IR), ``sensors/acceleration/<name>``
+(Imu at 5120 Hz, unless ``record_accelerometers`` is false), ``motor/speed_command``,
+``load_motor/torque_command``, ``controller/status``.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from ..bag.bulk import FixedLayout
+from ..bag.imu import IMU_TYPE, encode_imu_block
+from ..bag.messages import (JointStateEncoder, encode_float64, encode_status, encode_temperature)
+from ..bag.topics import STATUS_LEVELS, centrifugal_topics, full_name
+from ..bag.writer import BagWriter
+from ..config import ConfigError, ParamsFile, apply_overrides, build, load_params_file
+from ..physics.accelerometer import Accelerometer, AccelerometerParams
+from ..physics.drivetrain import Drivetrain
+from ..physics.elements.shoe_clutch import ShoeClutchElement
+from ..physics.load_motor import LoadMotor, LoadMotorParams
+from ..physics.motor import DriveMotor, DriveMotorParams
+from ..physics.params import ParamError, param
+from ..physics.sensors import (TemperatureSensorParams, TorqueSpeedSensorParams, speed_sensor,
+                               temperature_sensor, torque_sensor)
+from ..programs.executor import Commands, Measurements, ProgramExecutor
+from ..programs.schema import Program, load_program
+from .config_model import ControllerParams, plant_config
+from .network import check_bindings
+
+BENCH_NAME = "centrifugal_dyno"
+NS = 1_000_000_000
+DEVICES = {"motor_torque": "drive_motor", "load_torque": "load_motor"}
+
+
+@dataclass
+class DynoCommon:
+    """``/**`` of the centrifugal dyno."""
+
+    bench: str = param(BENCH_NAME, "-", "bench kind", choices=(BENCH_NAME,))
+    device_period: float = param(1e-3, "s", "device period", min=1e-4, max=0.01)
+    watchdog_timeout: float = param(0.2, "s", "DDS watchdog", min=0.0, min_exclusive=True)
+    record_accelerometers: bool = param(True, "-", "write sensors/acceleration/* (5120 Hz)")
+    packs: list = param([], "-", "no actuated packs on this bench (must be empty)")
+
+
+@dataclass
+class DynoTachometers:
+    """Which inertias the tachometers read (``torque_speed_sensor``)."""
+
+    drive_at: str = param("drive", "-", "drive-motor tachometer inertia")
+    spider_at: str = param("spider", "-", "clutch (spider) tachometer inertia")
+    drum_at: str = param("drum", "-", "drum tachometer inertia")
+    clutch: str = param("clutch", "-", "the shoe-clutch element")
+
+
+@dataclass
+class DynoConfig:
+    """Validated parameters of the centrifugal dyno."""
+
+    path: str
+    params: ParamsFile
+    common: DynoCommon
+    plant: Any
+    network: Any
+    motor: DriveMotorParams
+    load_motor: LoadMotorParams
+    torque_speed_sensor: TorqueSpeedSensorParams
+    tachometers: DynoTachometers
+    temperature_sensor: TemperatureSensorParams
+    accelerometers: dict[str, AccelerometerParams]
+    controller: ControllerParams
+    packs: list[str] = field(default_factory=list)
+
+
+def is_centrifugal(path: str | Path) -> bool:
+    """True if the params file's common section says ``bench: centrifugal_dyno``."""
+    try:
+        pf = load_params_file(path)
+    except ConfigError:
+        return False
+    return pf.common.get("bench") == BENCH_NAME
+
+
+def load_dyno_config(path: str | Path, overrides: Sequence[str] = ()) -> DynoConfig:
+    """Load and validate a centrifugal-dyno params file (ConfigError naming file and key)."""
+    pf = load_params_file(path)
+    if overrides:
+        pf = apply_overrides(pf, overrides)
+        # a common key overridden through a node (--set drive_motor.record_accelerometers=false)
+        for own in pf.nodes.values():
+            for key in list(own):
+                if key in DynoCommon.__dataclass_fields__ and key in pf.common:
+                    pf.common[key] = own.pop(key)
+    file = pf.path
+    common = build(DynoCommon, pf.common, file=file, prefix="/**")
+    if common.packs:
+        raise ConfigError(file, "/**.packs", "the centrifugal dyno has no actuated packs")
+    plant, network, _, _ = plant_config(pf.nodes.get("clutch_plant", {}), [], file=file)
+    try:
+        plant.substeps(common.device_period)
+    except ParamError as exc:
+        raise ConfigError(file, "/**.device_period", exc.reason) from None
+    check_bindings(network, file=file, devices=DEVICES, clamp=[])
+    ts_own = dict(pf.nodes.get("torque_speed_sensor", {}))
+    tach = {k: ts_own.pop(k) for k in list(ts_own) if k in DynoTachometers.__dataclass_fields__}
+    tachometers = build(DynoTachometers, tach, file=file, prefix="torque_speed_sensor")
+    ts = build(TorqueSpeedSensorParams, ts_own, file=file, prefix="torque_speed_sensor")
+    for key in ("drive_at", "spider_at", "drum_at"):
+        name = getattr(tachometers, key)
+        if network.inertia(name) is None:
+            raise ConfigError(file, f"torque_speed_sensor.{key}", f"no inertia {name!r} in the "
+                              "network")
+    if network.inertia(ts.output_at) is None:
+        raise ConfigError(file, "torque_speed_sensor.output_at", f"no inertia {ts.output_at!r}")
+    fr = next((f for f in network.frictions if f.name == tachometers.clutch), None)
+    if fr is None or fr.cls is not ShoeClutchElement:
+        raise ConfigError(file, "torque_speed_sensor.clutch", f"{tachometers.clutch!r} is not a "
+                          "shoe_clutch element of the network")
+    acc_own = pf.nodes.get("accelerometer", {})
+    groups: dict[str, dict[str, Any]] = {}
+    for key, value in acc_own.items():
+        name, _, rest = key.partition(".")
+        if not rest:
+            raise ConfigError(file, f"accelerometer.{key}", "expected accelerometer.<name>.<key>")
+        groups.setdefault(name, {})[rest] = value
+    accs = {n: build(AccelerometerParams, g, file=file, prefix=f"accelerometer.{n}")
+            for n, g in groups.items()}
+    return DynoConfig(
+        path=file, params=pf, common=common, plant=plant, network=network,
+        motor=build(DriveMotorParams, pf.nodes.get("drive_motor", {}), file=file,
+                    prefix="drive_motor"),
+        load_motor=build(LoadMotorParams, pf.nodes.get("load_motor", {}), file=file,
+                         prefix="load_motor"),
+        torque_speed_sensor=ts, tachometers=tachometers,
+        temperature_sensor=build(TemperatureSensorParams, pf.nodes.get("temperature_sensor", {}),
+                                 file=file, prefix="temperature_sensor"),
+        accelerometers=accs,
+        controller=build(ControllerParams, pf.nodes.get("controller", {}), file=file,
+                         prefix="controller"))
+
+
+class DynoDevices:
+    """Every device model of the dyno, stepped together at the device period."""
+
+    def __init__(self, cfg: DynoConfig, seed: int = 0) -> None:
+        self.cfg = cfg
+        self.period = cfg.common.device_period
+        self.plant = Drivetrain(cfg.plant, cfg.network, self.period)
+        self.motor = DriveMotor(cfg.motor)
+        self.load = LoadMotor(cfg.load_motor)
+        tc = cfg.tachometers
+        names = self.plant.truth().names
+        self.names = names
+        self.idx = {k: names.index(getattr(tc, k + "_at")) for k in ("drive", "spider", "drum")}
+        self.idx["load"] = names.index(cfg.torque_speed_sensor.output_at)
+        self.idx["clutch"] = names.index(tc.clutch)
+        ts = cfg.torque_speed_sensor
+        self.tach = {k: speed_sensor(ts, f"tachometer/{k}", seed) for k in ("drive", "spider", "drum")}
+        self.load_speed = speed_sensor(ts, "load_shaft", seed)
+        self.torque_meter = torque_sensor(ts, "load_shaft", seed)
+        self.ir = temperature_sensor(cfg.temperature_sensor, "temperature/drum", seed)
+        self.clutch_name = tc.clutch
+        self.accel = ({n: Accelerometer(p, n, seed) for n, p in cfg.accelerometers.items()}
+                      if cfg.common.record_accelerometers else {})
+        self.truth = self.plant.truth()
+        self._w_drum = self.truth.velocity[self.idx["drum"]]
+        self.readings: dict[str, float] = {}
+        self.estopped = False
+        self._update_sensors(self.period)
+        self.read()
+
+    @property
+    def t(self) -> float:
+        return self.plant.t
+
+    def step(self, cmd: Commands) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        """One device period; returns the accelerometer samples of the period."""
+        dt = self.period
+        v = self.truth.velocity
+        tm = self.motor.step(dt, v[self.idx["drive"]], cmd.motor_speed, cmd.motor_torque_limit)
+        tl = self.load.step(dt, v[self.idx["load"]], cmd.load_motor_torque)
+        self.plant.step(tm, 0.0, {}, inputs={"load_torque": tl})
+        tr = self.truth = self.plant.truth()
+        self._update_sensors(dt)
+        w = tr.velocity
+        wd = w[self.idx["drum"]]
+        alpha = (wd - self._w_drum) / dt
+        self._w_drum = wd
+        pos = tr.position
+        out = {}
+        for name, acc in self.accel.items():
+            out[name] = acc.advance(tr.t, alpha, w[self.idx["spider"]], pos[self.idx["spider"]],
+                                    w[self.idx["drive"]], pos[self.idx["drive"]])
+        return out
+
+    def _update_sensors(self, dt: float) -> None:
+        tr = self.truth
+        for k, s in self.tach.items():
+            s.update(dt, tr.velocity[self.idx[k]])
+        self.load_speed.update(dt, tr.velocity[self.idx["load"]])
+        self.torque_meter.update(dt, tr.effort[self.idx["load"]])
+        self.ir.update(dt, tr.temperature[self.clutch_name])
+
+    def read(self) -> dict[str, float]:
+        """One reading of the 1 kHz sensors."""
+        r = self.readings
+        for k, s in self.tach.items():
+            r[k] = s.read()
+        r["load_speed"] = self.load_speed.read()
+        r["load_torque"] = self.torque_meter.read()
+        return r
+
+    def measurements(self) -> Measurements:
+        r = self.readings
+        return Measurements(self.plant.t, r["drive"], r["drum"], 0.0, r["load_torque"], {},
+                            {"drum": r.get("ir", math.nan)} if "ir" in r else {})
+
+    def estop(self) -> None:
+        self.estopped = True
+        self.motor.estop()
+
+
+def run_dyno(cfg: DynoConfig, program: Program, out: Path | str | None, *, storage: str = "mcap",
+             seed: int = 0, force: bool = False, max_duration: float = 36000.0) -> dict[str, Any]:
+    """Run ``program`` on the in-process dyno; write a bag to ``out`` (None: no bag)."""
+    dev = DynoDevices(cfg, seed)
+    period = cfg.common.device_period
+    ctl = cfg.controller
+    ex = ProgramExecutor(program, [], {}, Commands({}, 0.0, None, 0.0,
+                                                   cfg.load_motor.torque_command))
+    ir_every = max(1, int(round(1.0 / (cfg.temperature_sensor.rate * period))))
+    fast_every = max(1, int(round(1.0 / (cfg.torque_speed_sensor.rate * period))))
+    tt_every = max(1, int(round(0.01 / period)))
+    status_every = max(1, int(round(1.0 / (ctl.status_rate * period))))
+    ctl_every = max(1, int(round(1.0 / (ctl.rate * period))))
+    max_steps = int(math.ceil(max_duration / period))
+    writer = BagWriter(out, storage=storage, force=force) if out is not None else None
+    rec = _DynoRecording(writer, dev, cfg.common.record_accelerometers) if writer else None
+    n = 0
+    stats = {"max_drum_temperature": dev.truth.temperature[dev.clutch_name]}
+    try:
+        ex.start(0.0)
+        cmds = ex.update(dev.measurements())
+        prev = None
+        while True:
+            stamp = int(round(dev.t * NS)) if n else 0
+            if n % ctl_every == 0 and n:
+                cmds = ex.update(dev.measurements())
+            if rec is not None:
+                if cmds != prev or n % 20 == 0:
+                    rec.command("motor/speed_command", stamp, cmds.motor_speed)
+                    if cmds.load_motor_torque is not None:
+                        rec.command("load_motor/torque_command", stamp, cmds.load_motor_torque)
+                    prev = cmds
+                if ex.status_changed or n % status_every == 0:
+                    st = ex.status
+                    rec.status(stamp, st.program, st.state, st.step_index, st.step_name, st.reason)
+            if ex.finished or n >= max_steps:
+                break
+            samples = dev.step(cmds)
+            n += 1
+            tr = dev.truth
+            if n % fast_every == 0:
+                dev.read()
+            if n % ir_every == 0:
+                dev.readings["ir"] = dev.ir.read()
+            temp = tr.temperature[dev.clutch_name]
+            if temp > stats["max_drum_temperature"]:
+                stats["max_drum_temperature"] = temp
+            if rec is not None:
+                rec.period(int(round(tr.t * NS)), tr, dev.readings, samples, n % fast_every == 0,
+                           n % tt_every == 0, n % ir_every == 0)
+        if rec is not None:
+            rec.samples({name: a.flush() for name, a in dev.accel.items()})
+            rec.flush()
+            writer.close()
+    except BaseException:
+        if writer is not None:
+            writer.abort()
+        raise
+    st = ex.status
+    clutch = dev.plant.elements[dev.clutch_name]
+    return {"bag": str(out) if out is not None else None, "duration": dev.t, "status": st.state,
+            "reason": st.reason, "messages": rec.count if rec else 0,
+            "friction_work": clutch.heat_in, "lining": clutch.lining.code,
+            "final_drum_temperature": clutch.drum_temperature,
+            "final_lining_temperature": clutch.lining_temperature, **stats}
+
+
+class _DynoRecording:
+    """Block-buffered topics of the dyno (same approach as :mod:`.recording`)."""
+
+    def __init__(self, writer: BagWriter, dev: DynoDevices, accelerometers: bool,
+                 namespace: str = "/bench", window: int = 2000) -> None:
+        self.writer = writer
+        self.window = window
+        self.count = 0
+        clutch = dev.clutch_name
+        self.h = {}
+        for spec in centrifugal_topics(clutch, list(dev.accel) if accelerometers else []):
+            self.h[spec.name] = writer.add_topic(full_name(spec.name, namespace), spec.msgtype)
+        names = list(dev.names)
+        n = len(names)
+        truth = JointStateEncoder(names)
+        tach = JointStateEncoder(["drive", "spider", "drum"])
+        load = JointStateEncoder(["load"])
+        self.layouts = {
+            "truth/joint_states": FixedLayout(lambda t, v: truth.encode(t, v[:n], v[n:2 * n],
+                                                                         v[2 * n:]), 3 * n),
+            "sensors/tachometers": FixedLayout(lambda t, v: tach.encode(t, (), v, ()), 3),
+            "sensors/torque_speed/load": FixedLayout(lambda t, v: load.encode(t, (), v[:1], v[1:]),
+                                                     2),
+            f"truth/temperature/{clutch}": FixedLayout(lambda t, v: encode_temperature(t, v[0]), 1),
+            "sensors/temperature/drum": FixedLayout(lambda t, v: encode_temperature(t, v[0]), 1),
+        }
+        self.buf: dict[str, tuple[list[int], list[float]]] = {k: ([], []) for k in self.layouts}
+        self.acc = {name: ([], []) for name in dev.accel} if accelerometers else {}
+        self.clutch = clutch
+        self.events: list[tuple[int, str, bytes]] = []
+
+    def period(self, stamp: int, tr: Any, r: dict[str, float],
+               samples: dict[str, tuple[np.ndarray, np.ndarray]], fast: bool, tt: bool,
+               ir: bool) -> None:
+        b = self.buf
+        s, v = b["truth/joint_states"]
+        s.append(stamp)
+        v.extend(tr.position)
+        v.extend(tr.velocity)
+        v.extend(tr.effort)
+        if fast:
+            s, v = b["sensors/tachometers"]
+            s.append(stamp)
+            v.extend((r["drive"], r["spider"], r["drum"]))
+            s, v = b["sensors/torque_speed/load"]
+            s.append(stamp)
+            v.extend((r["load_speed"], r["load_torque"]))
+        if tt:
+            s, v = b[f"truth/temperature/{self.clutch}"]
+            s.append(stamp)
+            v.append(tr.temperature[self.clutch])
+        if ir:
+            s, v = b["sensors/temperature/drum"]
+            s.append(stamp)
+            v.append(r["ir"])
+        self.samples(samples)
+        if len(b["truth/joint_states"][0]) >= self.window:
+            self.flush_periodic()
+
+    def samples(self, samples: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
+        """Queue accelerometer samples (times [s], readings) per sensor."""
+        for name, (ts, xs) in self.acc.items():
+            t_s, x_s = samples[name]
+            if len(t_s):
+                ts.append(t_s)
+                xs.append(x_s)
+
+    def flush_periodic(self) -> None:
+        for rel, (s, v) in self.buf.items():
+            if s:
+                lay = self.layouts[rel]
+                st = np.array(s, dtype=np.int64)
+                vals = np.array(v, dtype=np.float64).reshape(len(s), lay.n_values)
+                self.writer.write_block(self.h[rel], st, lay.encode_many(st, vals))
+                self.count += len(s)
+                s.clear()
+                v.clear()
+        for name, (ts, xs) in self.acc.items():
+            if ts:
+                t = np.concatenate(ts)
+                stamps = np.round(t * NS).astype(np.int64)
+                self.writer.write_block(self.h[f"sensors/acceleration/{name}"], stamps,
+                                        encode_imu_block(stamps, np.concatenate(xs), name))
+                self.count += len(t)
+                ts.clear()
+                xs.clear()
+
+    def command(self, rel: str, stamp: int, value: float) -> None:
+        self.events.append((stamp, rel, encode_float64(value)))
+
+    def status(self, stamp: int, program: str, state: str, step: int, step_name: str,
+               reason: str) -> None:
+        level = STATUS_LEVELS["ERROR"] if state == "aborted" else STATUS_LEVELS["OK"]
+        values = {"step": str(step), "step_name": step_name, "state": state, "reason": reason}
+        self.events.append((stamp, "controller/status",
+                            encode_status(program, level, state, "controller", values)))
+
+    def flush(self) -> None:
+        self.flush_periodic()
+        for stamp, rel, data in sorted(self.events, key=lambda e: e[0]):
+            self.writer.write(self.h[rel], stamp, data)
+        self.count += len(self.events)
+        self.events.clear()
+
+
+def run_cli(args: Any) -> int:
+    """``clutch-twin run`` for a centrifugal-dyno params file."""
+    from ..bag.writer import BagError
+    cfg = load_dyno_config(args.config, args.set or [])
+    program = load_program(args.program, [])
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        raise BagError(f"{out}: output exists; refusing to overwrite it (use --force to replace it)")
+    result = run_dyno(cfg, program, out, storage=args.storage, seed=args.seed, force=args.force,
+                      max_duration=args.max_duration)
+    (out / "clutch_twin_config.yaml").write_text(cfg.params.to_yaml())
+    (out / "clutch_twin_summary.json").write_text(json.dumps(result, indent=2, default=str) + "\n")
+    print(f"program {result['status']} after {result['duration']:.3f} s simulated; lining "
+          f"{result['lining']}; friction work {result['friction_work'] / 1e3:.2f} kJ; drum "
+          f"{result['final_drum_temperature']:.1f} degC at the end -> {out}")
+    return 0 if result["status"] == "done" else 1

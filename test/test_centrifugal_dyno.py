@@ -1,0 +1,101 @@
+"""The centrifugal-clutch dynamometer in-process: config, a 3-cycle run and `analyze judder` on it."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from clutch_twin.bag.reader import joint, read_topics
+from clutch_twin.bench.centrifugal import is_centrifugal, load_dyno_config
+from clutch_twin.cli import main
+from clutch_twin.config import ConfigError
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = REPO / "config" / "centrifugal_dyno.yaml"
+RPM = math.pi / 30.0
+
+
+@pytest.fixture(scope="module")
+def bag(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("dyno") / "judder3"
+    rc = main(["run", "--config", str(CONFIG), "--program",
+               str(REPO / "config" / "programs" / "judder_3.yaml"), "--out", str(out)])
+    assert rc == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def report(bag: Path) -> dict:
+    import io
+    from contextlib import redirect_stdout
+    buf = io.StringIO()
+    with redirect_stdout(buf):
+        assert main(["analyze", "judder", str(bag), "--json"]) == 0
+    return json.loads(buf.getvalue())
+
+
+def test_the_shipped_config_is_a_centrifugal_bench_with_its_lining_selectable() -> None:
+    assert is_centrifugal(CONFIG)
+    cfg = load_dyno_config(CONFIG, ["clutch_plant.clutch.lining=2"])
+    assert cfg.network.friction("clutch").params.lining == 2
+    assert set(cfg.accelerometers) == {"vertical", "horizontal"}
+    with pytest.raises(ConfigError, match=r"clutch_plant\.clutch.*lining"):
+        load_dyno_config(CONFIG, ["clutch_plant.clutch.lining=40"])
+
+
+def test_a_bad_tachometer_name_is_refused_naming_the_key(tmp_path: Path) -> None:
+    text = CONFIG.read_text().replace("drum_at: drum", "drum_at: barrel")
+    path = tmp_path / "dyno.yaml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=r"torque_speed_sensor\.drum_at.*barrel"):
+        load_dyno_config(path)
+
+
+def test_the_run_records_the_dyno_topics_at_their_rates(bag: Path) -> None:
+    data = read_topics(bag, ["truth/joint_states", "sensors/acceleration/vertical",
+                             "sensors/acceleration/horizontal", "sensors/temperature/drum",
+                             "sensors/torque_speed/load", "sensors/tachometers"])
+    js = data["truth/joint_states"]
+    assert js.names == ["drive", "spider", "drum", "load", "clutch"]
+    assert np.median(np.diff(js.t)) == pytest.approx(1e-3)
+    acc = data["sensors/acceleration/vertical"]
+    assert np.median(np.diff(acc.t)) == pytest.approx(1 / 5120.0, rel=1e-6)
+    assert len(acc) == pytest.approx(5120 * js.t[-1], rel=1e-3)
+    # drive speed idles at 1650 r/min and reaches the 4020 r/min test speed
+    drive = joint(js, "drive", "velocity")
+    assert drive[0] == pytest.approx(1650 * RPM, rel=0.01)
+    assert drive.max() == pytest.approx(4020 * RPM, rel=0.01)
+    ir = data["sensors/temperature/drum"].fields["temperature"]
+    assert ir[-1] > ir[0] + 20.0                     # heat carried over the three cycles
+
+
+def test_the_drum_locks_up_each_cycle_and_then_carries_the_load(bag: Path) -> None:
+    js = read_topics(bag, ["truth/joint_states"])["truth/joint_states"]
+    slip = joint(js, "clutch", "velocity")
+    torque = joint(js, "clutch", "effort")
+    t = js.t - js.t[0]
+    for k in range(3):
+        start = 1.0 + 14.5 * k                        # cycle start (program)
+        hold_end = start + 7.5
+        sel = (t > hold_end - 0.5) & (t < hold_end)
+        assert np.all(np.abs(slip[sel]) < 1e-6)       # locked at the end of the hold
+        assert np.mean(torque[sel]) == pytest.approx(2.2, abs=0.15)
+
+
+def test_analyze_judder_on_the_rig_bag(report: dict) -> None:
+    cycles = report["cycles"]
+    assert len(cycles) == 3 and report["summary"]["lining"] == 7
+    for c in cycles:
+        assert c["lock_time"] is not None and 3.0 < c["lock_time"] < 7.5
+        assert 7.0 < c["td"] < 9.0                     # sliding torque levels near 8 N m
+        assert c["ratio"] > 1.0
+        assert c["slope"] < 0.0 and c["unstable"]      # lining 7: steep negative slope
+        # pn/p peaks where the sliding velocity crosses Vc, before lock-up
+        assert c["pn_max_time"] < c["lock_time"]
+        for name in ("vertical", "horizontal"):
+            assert 120.0 < c["accel_peak_hz"][name] < 170.0   # drum torsional mode (judder)
+    rises = [c["temperature_rise"] for c in cycles]
+    assert all(r > 5.0 for r in rises)
