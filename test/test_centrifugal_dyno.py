@@ -99,3 +99,27 @@ def test_analyze_judder_on_the_rig_bag(report: dict) -> None:
             assert 120.0 < c["accel_peak_hz"][name] < 170.0   # drum torsional mode (judder)
     rises = [c["temperature_rise"] for c in cycles]
     assert all(r > 5.0 for r in rises)
+
+
+def test_linings_comparison_runs_each_lining_once_and_reports_them_together(tmp_path: Path,
+                                                                           capsys) -> None:
+    one = tmp_path / "judder_1.yaml"
+    one.write_text((REPO / "config" / "programs" / "judder_3.yaml").read_text()
+                   .replace("repeat: 3", "repeat: 1"))
+    runs = tmp_path / "runs"
+    args = ["analyze", "judder", "--linings", "7,17", "--runs", str(runs), "--program", str(one),
+            "--json"]
+    assert main(args) == 0
+    rep = json.loads(capsys.readouterr().out)
+    by = {r["summary"]["lining"]: r for r in rep}
+    assert set(by) == {7, 17}
+    # the steep lining judders, the gentle one does not (PHYSICS 2.12 criterion and Ts/Td)
+    assert by[7]["cycles"][0]["unstable"] and not by[17]["cycles"][0]["unstable"]
+    assert by[7]["summary"]["mean_ratio"] > by[17]["summary"]["mean_ratio"]
+    assert by[7]["cycles"][0]["judder_class"] == "judder"
+    assert by[17]["cycles"][0]["judder_class"] == "acceptable"
+    stamp = (runs / "lining_07" / "metadata.yaml").stat().st_mtime
+    assert main(args) == 0                            # existing bags are analysed, not re-run
+    assert (runs / "lining_07" / "metadata.yaml").stat().st_mtime == stamp
+    assert main(["analyze", "judder", "--linings", "7"]) == 2
+    assert "--runs" in capsys.readouterr().err

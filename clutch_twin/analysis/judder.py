@@ -55,6 +55,7 @@ METER_TOPIC = "sensors/torque_speed/load"
 IR_TOPIC = "sensors/temperature/drum"
 ACCEL_PREFIX = "sensors/acceleration/"
 CONFIG_FILE = "clutch_twin_config.yaml"
+_REPO = Path(__file__).resolve().parents[2]
 
 #: Torsional damping at the drum [N*m*s/rad] used by the criterion when the bag has none [ASSUMED].
 DEFAULT_DAMPING = 0.02
@@ -422,8 +423,16 @@ def _clean(obj: Any) -> Any:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("bags", nargs="+", type=Path, metavar="BAG",
+    p.add_argument("bags", nargs="*", type=Path, metavar="BAG",
                    help="bag(s); several make one comparison report")
+    p.add_argument("--linings", metavar="all|CODES", help="run the rig once per lining (all 18, "
+                   "or a comma list) into --runs and report them together")
+    p.add_argument("--runs", type=Path, metavar="DIR", help="with --linings: directory of the "
+                   "per-lining bags (lining_NN; an existing bag is analysed, never overwritten)")
+    p.add_argument("--config", type=Path, default=_REPO / "config" / "centrifugal_dyno.yaml",
+                   help="with --linings: the rig params file")
+    p.add_argument("--program", type=Path, default=_REPO / "config" / "programs" / "judder_3.yaml",
+                   help="with --linings: the program run per lining")
     p.add_argument("--json", action="store_true", help="print JSON instead of tables")
     p.add_argument("--plot", type=Path, metavar="DIR", help="write PNG plots into DIR")
     p.add_argument("--plot-every", type=int, default=4, metavar="N",
@@ -452,9 +461,51 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument(f"--{j}-joint", default=j, help=f"joint name of the {j} (default {j})")
 
 
+def lining_runs(args: argparse.Namespace) -> list[Path]:
+    """Run the rig once per lining of ``--linings`` into ``--runs``; returns the bags."""
+    from clutch_twin.bench.centrifugal import load_dyno_config, run_dyno
+    from clutch_twin.config import ConfigError
+    from clutch_twin.programs.schema import ProgramError, load_program
+    from clutch_twin.progress import progress
+    if args.runs is None:
+        raise JudderError("--linings needs --runs DIR (where the per-lining bags go)")
+    library = load_linings(args.linings_file)
+    if args.linings == "all":
+        codes = library.codes()
+    else:
+        try:
+            codes = [int(c) for c in args.linings.split(",") if c.strip()]
+        except ValueError:
+            raise JudderError(f"--linings: expected all or a comma list of codes, got "
+                              f"{args.linings!r}") from None
+        for c in codes:
+            library[c]
+    try:
+        program = load_program(args.program, [])
+    except ProgramError as exc:
+        raise JudderError(str(exc)) from None
+    bags = []
+    for code in progress(codes, total=len(codes), desc="linings"):
+        out = args.runs / f"lining_{code:02d}"
+        bags.append(out)
+        if out.exists():
+            continue
+        try:
+            cfg = load_dyno_config(args.config, [f"clutch_plant.{args.clutch_joint}.lining={code}"])
+        except ConfigError as exc:
+            raise JudderError(str(exc)) from None
+        run_dyno(cfg, program, out)
+        (out / CONFIG_FILE).write_text(cfg.params.to_yaml())
+    return bags
+
+
 def run(args: argparse.Namespace) -> int:
     try:
         reports = []
+        if args.linings:
+            args.bags = list(args.bags) + lining_runs(args)
+        if not args.bags:
+            raise JudderError("give a BAG, or --linings with --runs")
         for bag in args.bags:
             ctx, results, traces = analyze_bag(bag, args)
             reports.append((bag, ctx, results, traces))
