@@ -41,6 +41,7 @@ import numpy as np
 import yaml
 
 from clutch_twin.analysis import judder_indicators as J
+from clutch_twin.analysis.judder_report import COLUMNS, HEADS, clean, lining_runs, summary, table
 from clutch_twin.bag.info import bag_info
 from clutch_twin.bag.reader import BagReadError, joint, read_topics
 from clutch_twin.physics.linings import LiningError, LiningLibrary, load_linings
@@ -373,55 +374,6 @@ def analyze_bag(bag: Path, opts: argparse.Namespace) -> tuple[Context, list[Cycl
     return ctx, results, traces
 
 
-# ------------------------------------------------------------------- output
-
-COLUMNS = ("cycle", "t_start", "ts", "td", "ratio", "judder_class", "slope", "critical_slope",
-           "unstable", "vc", "pn_max", "pn_max_time", "temperature_rise", "flash_temperature",
-           "ir_rise")
-HEADS = ("cyc", "t0 s", "Ts Nm", "Td Nm", "Ts/Td", "class", "dmu/dVx", "-C/Fn", "unstable",
-         "Vc m/s", "pn/p max", "at s", "dT_s K", "dT_drum K", "dT_IR K")
-
-
-def _fmt(v: Any) -> str:
-    if isinstance(v, bool):
-        return "yes" if v else "no"
-    if isinstance(v, float):
-        if not math.isfinite(v):
-            return "-"
-        return f"{v:.4g}"
-    return str(v)
-
-
-def table(rows: list[list[Any]], heads: tuple[str, ...]) -> str:
-    """A plain text table."""
-    cells = [list(heads)] + [[_fmt(v) for v in r] for r in rows]
-    widths = [max(len(c[i]) for c in cells) for i in range(len(heads))]
-    return "\n".join("  ".join(c[i].rjust(widths[i]) for i in range(len(heads))) for c in cells)
-
-
-def summary(ctx: Context, results: list[CycleResult]) -> dict[str, Any]:
-    """Bag-level figures over its cycles."""
-    def mean(key: str) -> float:
-        v = np.array([getattr(r, key) for r in results], float)
-        return float(np.nanmean(v)) if np.isfinite(v).any() else math.nan
-    return {"lining": ctx.lining, "cycles": len(results), "mean_ratio": mean("ratio"),
-            "judder_cycles": sum(r.judder_class == "judder" for r in results),
-            "mean_slope": mean("slope"), "unstable_cycles": sum(r.unstable for r in results),
-            "mean_vc": mean("vc"), "max_pn": max((r.pn_max for r in results
-                                                   if math.isfinite(r.pn_max)), default=math.nan),
-            "max_temperature_rise": max((r.temperature_rise for r in results), default=math.nan)}
-
-
-def _clean(obj: Any) -> Any:
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    if isinstance(obj, dict):
-        return {k: _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list):
-        return [_clean(v) for v in obj]
-    return obj
-
-
 def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("bags", nargs="*", type=Path, metavar="BAG",
                    help="bag(s); several make one comparison report")
@@ -461,44 +413,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         p.add_argument(f"--{j}-joint", default=j, help=f"joint name of the {j} (default {j})")
 
 
-def lining_runs(args: argparse.Namespace) -> list[Path]:
-    """Run the rig once per lining of ``--linings`` into ``--runs``; returns the bags."""
-    from clutch_twin.bench.centrifugal import load_dyno_config, run_dyno
-    from clutch_twin.config import ConfigError
-    from clutch_twin.programs.schema import ProgramError, load_program
-    from clutch_twin.progress import progress
-    if args.runs is None:
-        raise JudderError("--linings needs --runs DIR (where the per-lining bags go)")
-    library = load_linings(args.linings_file)
-    if args.linings == "all":
-        codes = library.codes()
-    else:
-        try:
-            codes = [int(c) for c in args.linings.split(",") if c.strip()]
-        except ValueError:
-            raise JudderError(f"--linings: expected all or a comma list of codes, got "
-                              f"{args.linings!r}") from None
-        for c in codes:
-            library[c]
-    try:
-        program = load_program(args.program, [])
-    except ProgramError as exc:
-        raise JudderError(str(exc)) from None
-    bags = []
-    for code in progress(codes, total=len(codes), desc="linings"):
-        out = args.runs / f"lining_{code:02d}"
-        bags.append(out)
-        if out.exists():
-            continue
-        try:
-            cfg = load_dyno_config(args.config, [f"clutch_plant.{args.clutch_joint}.lining={code}"])
-        except ConfigError as exc:
-            raise JudderError(str(exc)) from None
-        run_dyno(cfg, program, out)
-        (out / CONFIG_FILE).write_text(cfg.params.to_yaml())
-    return bags
-
-
 def run(args: argparse.Namespace) -> int:
     try:
         reports = []
@@ -524,7 +438,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         out = [{"bag": str(b), "source": c.source, "summary": summary(c, r),
                 "cycles": [dataclasses.asdict(x) for x in r]} for b, c, r, _ in reports]
-        print(json.dumps(_clean(out if len(out) > 1 else out[0]), indent=2))
+        print(json.dumps(clean(out if len(out) > 1 else out[0]), indent=2))
         return 0
     for bag, ctx, results, _ in reports:
         print(f"{bag}: lining {ctx.lining}, {len(results)} cycle(s); geometry/lining from "

@@ -34,7 +34,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from ..bag.bulk import FixedLayout
-from ..bag.imu import IMU_TYPE, encode_imu_block
+from ..bag.imu import encode_imu_block
 from ..bag.messages import (JointStateEncoder, encode_float64, encode_status, encode_temperature)
 from ..bag.topics import STATUS_LEVELS, centrifugal_topics, full_name
 from ..bag.writer import BagWriter
