@@ -19,7 +19,7 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from clutch_twin.bench.centrifugal import load_dyno_config, run_dyno  # noqa: E402
+from clutch_twin.bench.centrifugal import dyno_yaml, load_dyno_config, run_dyno  # noqa: E402
 from clutch_twin.cli import main  # noqa: E402
 from clutch_twin.programs.schema import load_program  # noqa: E402
 
@@ -54,7 +54,7 @@ def main_() -> None:
     print(f"100 cycles without accelerometers: {res['duration']:.0f} s simulated in {wall:.1f} s "
           f"wall / {cpu:.1f} s CPU (RTF {res['duration'] / wall:.1f}); {res['messages']} messages; "
           f"drum {res['final_drum_temperature']:.1f} degC at the end")
-    (tmp / "hundred" / "clutch_twin_config.yaml").write_text(cfg.params.to_yaml())
+    (tmp / "hundred" / "clutch_twin_config.yaml").write_text(dyno_yaml(cfg))
     rc, wall, cpu = timed(lambda: main(["analyze", "judder", str(tmp / "hundred"), "--json"]))
     print(f"analyze judder on the 100-cycle bag: {wall:.1f} s wall / {cpu:.1f} s CPU (exit {rc})",
           file=sys.stderr)

@@ -123,3 +123,17 @@ def test_linings_comparison_runs_each_lining_once_and_reports_them_together(tmp_
     assert (runs / "lining_07" / "metadata.yaml").stat().st_mtime == stamp
     assert main(["analyze", "judder", "--linings", "7"]) == 2
     assert "--runs" in capsys.readouterr().err
+
+
+def test_load_motor_and_accelerometer_sections_take_overrides_and_land_in_the_bag_config() -> None:
+    from clutch_twin.bench.centrifugal import dyno_yaml
+    import yaml
+    cfg = load_dyno_config(CONFIG, ["load_motor.torque_command=3.5",
+                                    "accelerometer.vertical.natural_frequency=400"])
+    assert cfg.load_motor.torque_command == 3.5
+    assert cfg.accelerometers["vertical"].natural_frequency == 400.0
+    doc = yaml.safe_load(dyno_yaml(cfg))
+    assert doc["/**/load_motor"]["ros__parameters"]["torque_command"] == 3.5
+    assert doc["/**/clutch_plant"]["ros__parameters"]["clutch"]["lining"] == 7
+    with pytest.raises(ConfigError, match=r"load_motor\.colour: unknown parameter"):
+        load_dyno_config(CONFIG, ["load_motor.colour=1"])

@@ -61,7 +61,7 @@ def clean(obj: Any) -> Any:
 def lining_runs(args: argparse.Namespace) -> list[Path]:
     """Run the rig once per lining of ``--linings`` into ``--runs``; returns the bags."""
     from clutch_twin.analysis.judder import CONFIG_FILE, JudderError
-    from clutch_twin.bench.centrifugal import load_dyno_config, run_dyno
+    from clutch_twin.bench.centrifugal import dyno_yaml, load_dyno_config, run_dyno
     from clutch_twin.config import ConfigError
     from clutch_twin.programs.schema import ProgramError, load_program
     from clutch_twin.progress import progress
@@ -93,7 +93,7 @@ def lining_runs(args: argparse.Namespace) -> list[Path]:
         except ConfigError as exc:
             raise JudderError(str(exc)) from None
         run_dyno(cfg, program, out)
-        (out / CONFIG_FILE).write_text(cfg.params.to_yaml())
+        (out / CONFIG_FILE).write_text(dyno_yaml(cfg))
     return bags
 
 

@@ -7,7 +7,9 @@ clutch -> drum -> torsional compliance -> load motor), the speed-controlled
 ``load_motor`` (channel ``load_torque``), the torque meter and tachometers
 (``torque_speed_sensor``: ``output_at`` is the load shaft), the IR thermometer on
 the drum (``temperature_sensor``) and the ``accelerometer.<name>`` sections.
-The common section has ``bench: centrifugal_dyno`` and no ``packs``.
+The common section has ``bench: centrifugal_dyno`` and no ``packs``.  ``load_motor`` and
+``accelerometer`` have no DDS node yet, so :func:`load_params` reads those two
+sections itself (``--set load_motor.torque_command=3`` works as for the others).
 
 Devices step at the device period (1 ms) in the order drive motor -> load motor
 -> plant (0.1 ms substeps) -> sensors -> accelerometers, with the program's
@@ -38,7 +40,8 @@ from ..bag.imu import encode_imu_block
 from ..bag.messages import (JointStateEncoder, encode_float64, encode_status, encode_temperature)
 from ..bag.topics import STATUS_LEVELS, centrifugal_topics, full_name
 from ..bag.writer import BagWriter
-from ..config import ConfigError, ParamsFile, apply_overrides, build, load_params_file
+from ..config import (ConfigError, ParamsFile, apply_overrides, build, parse_params,
+                      parse_yaml_scalar, read_yaml_file)
 from ..physics.accelerometer import Accelerometer, AccelerometerParams
 from ..physics.drivetrain import Drivetrain
 from ..physics.elements.shoe_clutch import ShoeClutchElement
@@ -94,13 +97,67 @@ class DynoConfig:
     temperature_sensor: TemperatureSensorParams
     accelerometers: dict[str, AccelerometerParams]
     controller: ControllerParams
+    extra: dict[str, dict[str, Any]] = field(default_factory=dict)
     packs: list[str] = field(default_factory=list)
+
+
+#: params-file sections of this bench's devices that have no DDS node (yet): read here
+EXTRA_SECTIONS = ("load_motor", "accelerometer")
+
+
+def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out.update(_flat(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def _nested(flat: dict[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, v in flat.items():
+        *heads, last = key.split(".")
+        d = out
+        for h in heads:
+            d = d.setdefault(h, {})
+        d[last] = v
+    return out
+
+
+def load_params(path: str | Path) -> tuple[ParamsFile, dict[str, dict[str, Any]]]:
+    """The params file without, and the flat ``EXTRA_SECTIONS`` (``load_motor``, ``accelerometer``)."""
+    data = read_yaml_file(path)
+    extra: dict[str, dict[str, Any]] = {}
+    if isinstance(data, dict):
+        rest = {}
+        for key, sec in data.items():
+            name = key.rsplit("/", 1)[-1] if isinstance(key, str) else None
+            if name in EXTRA_SECTIONS and key in (name, f"/**/{name}", f"/bench/{name}"):
+                params = sec.get("ros__parameters") if isinstance(sec, dict) else None
+                if not isinstance(params, dict):
+                    raise ConfigError(str(path), key, "missing ros__parameters mapping")
+                extra[name] = _flat(params)
+            else:
+                rest[key] = sec
+        data = rest
+    return parse_params(data, str(path)), extra
+
+
+def dyno_yaml(cfg: DynoConfig) -> str:
+    """The effective configuration as one params file (what ``run`` stores beside the bag)."""
+    import yaml
+    text = cfg.params.to_yaml()
+    more = {f"/**/{name}": {"ros__parameters": _nested(values)}
+            for name, values in cfg.extra.items() if values}
+    return text + (yaml.safe_dump(more, sort_keys=False) if more else "")
 
 
 def is_centrifugal(path: str | Path) -> bool:
     """True if the params file's common section says ``bench: centrifugal_dyno``."""
     try:
-        pf = load_params_file(path)
+        pf, _ = load_params(path)
     except ConfigError:
         return False
     return pf.common.get("bench") == BENCH_NAME
@@ -108,7 +165,20 @@ def is_centrifugal(path: str | Path) -> bool:
 
 def load_dyno_config(path: str | Path, overrides: Sequence[str] = ()) -> DynoConfig:
     """Load and validate a centrifugal-dyno params file (ConfigError naming file and key)."""
-    pf = load_params_file(path)
+    pf, extra = load_params(path)
+    rest = []
+    for item in overrides:
+        target, sep, raw = item.partition("=")
+        node, _, name = target.strip().partition(".")
+        if node in EXTRA_SECTIONS and sep:
+            values = extra.setdefault(node, {})
+            if name not in values:
+                raise ConfigError(pf.path, target.strip(), f"unknown parameter of {node} (known: "
+                                  f"{', '.join(sorted(values)) or 'none in this file'})")
+            values[name] = parse_yaml_scalar(raw.strip())
+        else:
+            rest.append(item)
+    overrides = rest
     if overrides:
         pf = apply_overrides(pf, overrides)
         # a common key overridden through a node (--set drive_motor.record_accelerometers=false)
@@ -141,7 +211,7 @@ def load_dyno_config(path: str | Path, overrides: Sequence[str] = ()) -> DynoCon
     if fr is None or fr.cls is not ShoeClutchElement:
         raise ConfigError(file, "torque_speed_sensor.clutch", f"{tachometers.clutch!r} is not a "
                           "shoe_clutch element of the network")
-    acc_own = pf.nodes.get("accelerometer", {})
+    acc_own = extra.get("accelerometer", {})
     groups: dict[str, dict[str, Any]] = {}
     for key, value in acc_own.items():
         name, _, rest = key.partition(".")
@@ -154,14 +224,15 @@ def load_dyno_config(path: str | Path, overrides: Sequence[str] = ()) -> DynoCon
         path=file, params=pf, common=common, plant=plant, network=network,
         motor=build(DriveMotorParams, pf.nodes.get("drive_motor", {}), file=file,
                     prefix="drive_motor"),
-        load_motor=build(LoadMotorParams, pf.nodes.get("load_motor", {}), file=file,
+        load_motor=build(LoadMotorParams, extra.get("load_motor", {}), file=file,
                          prefix="load_motor"),
         torque_speed_sensor=ts, tachometers=tachometers,
         temperature_sensor=build(TemperatureSensorParams, pf.nodes.get("temperature_sensor", {}),
                                  file=file, prefix="temperature_sensor"),
         accelerometers=accs,
         controller=build(ControllerParams, pf.nodes.get("controller", {}), file=file,
-                         prefix="controller"))
+                         prefix="controller"),
+        extra=extra)
 
 
 class DynoDevices:
@@ -427,7 +498,7 @@ def run_cli(args: Any) -> int:
         raise BagError(f"{out}: output exists; refusing to overwrite it (use --force to replace it)")
     result = run_dyno(cfg, program, out, storage=args.storage, seed=args.seed, force=args.force,
                       max_duration=args.max_duration)
-    (out / "clutch_twin_config.yaml").write_text(cfg.params.to_yaml())
+    (out / "clutch_twin_config.yaml").write_text(dyno_yaml(cfg))
     (out / "clutch_twin_summary.json").write_text(json.dumps(result, indent=2, default=str) + "\n")
     print(f"program {result['status']} after {result['duration']:.3f} s simulated; lining "
           f"{result['lining']}; friction work {result['friction_work'] / 1e3:.2f} kJ; drum "
