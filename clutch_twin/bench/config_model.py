@@ -119,7 +119,9 @@ def bench_config(pf: ParamsFile) -> BenchConfig:
         plant.substeps(common.device_period)
     except ParamError as exc:
         raise ConfigError(path, "/**.device_period", exc.reason) from None
-    check_bindings(network, file=path, devices=BENCH_DEVICES, clamp=packs)
+    check_bindings(network, file=path, devices=bench_devices(pf), clamp=packs)
+    check_hold(plant, network, packs, file=path)
+    check_plant(plant, network, common.device_period, file=path)
     def section(node: str, cls: type) -> Any:
         return build(cls, pf.nodes.get(node, {}), file=path, prefix=node)
 
@@ -141,13 +143,49 @@ def bench_config(pf: ParamsFile) -> BenchConfig:
     return cfg
 
 
-#: the in-process bench's scalar device outputs -> the device producing it
+#: device nodes and the plant input channel each produces (clamp forces: per element, /**.packs)
+DEVICE_CHANNELS = {"drive_motor": "motor_torque", "powder_brake": "brake_torque",
+                   "load_motor": "load_torque"}
+#: the shipped wet bench's devices
 BENCH_DEVICES = {"motor_torque": "drive_motor", "brake_torque": "powder_brake"}
+
+
+def bench_devices(pf: ParamsFile) -> dict[str, str]:
+    """Channel -> device node: the in-process bench's drive motor and powder brake (always
+    present), and every other device with a section in the params file."""
+    out = dict(BENCH_DEVICES)
+    out.update({ch: node for node, ch in DEVICE_CHANNELS.items() if node in pf.nodes})
+    return out
 
 
 def is_network_form(own: Mapping[str, Any]) -> bool:
     """True if ``clutch_plant``'s parameters describe the network (some ``NAME.type``)."""
     return any(k.count(".") == 1 and k.endswith(".type") for k in own)
+
+
+def check_plant(plant: PlantParams, network: NetworkSpec, period: float, *, file: str,
+                prefix: str = "clutch_plant") -> None:
+    """Build the plant once: a rigid loop of gears, an inconsistent initial state or a
+    connection inside a rigid group is a ConfigError naming the element."""
+    from ..physics.drivetrain import Drivetrain
+    try:
+        Drivetrain(plant, network, period)
+    except NetworkError as exc:
+        key = prefix if exc.key == "network" else f"{prefix}.{exc.key}"
+        raise ConfigError(file, key, exc.reason) from None
+
+
+def check_hold(plant: PlantParams, network: NetworkSpec, clamp: Sequence[str], *, file: str,
+               prefix: str = "clutch_plant") -> None:
+    """``hold`` names inertias, ``hold_release`` a clamp-force element."""
+    held = [h for h in plant.hold if h]
+    for h in held:
+        if network.inertia(h) is None:
+            raise ConfigError(file, f"{prefix}.hold", f"unknown inertia {h!r} "
+                              f"(inertias: {', '.join(i.name for i in network.inertias)})")
+    if held and plant.hold_release not in clamp:
+        raise ConfigError(file, f"{prefix}.hold_release", f"must name a clamp-force element "
+                          f"({', '.join(clamp)}), got {plant.hold_release!r}")
 
 
 def plant_config(own: Mapping[str, Any], packs: Sequence[str], *, file: str, prefix: str = "clutch_plant"
