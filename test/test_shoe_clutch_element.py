@@ -76,7 +76,7 @@ def test_sliding_torque_is_the_shoe_balance_with_the_lining_law(lining: int) -> 
 def test_lining_is_selected_by_its_key_and_checked(tmp_path) -> None:
     net = {"s": {"type": "inertia", "J": 1.0}, "d": {"type": "inertia", "J": 1.0},
            "c": {"type": "shoe_clutch", "a": "s", "b": "d", "lining": 19}}
-    with pytest.raises(ConfigError, match=r"clutch_plant\.network\.c.*lining.*no such lining"):
+    with pytest.raises(ConfigError, match=r"clutch_plant\.(network\.)?c\.lining: .*linings\.19: no such lining"):
         parse_network(flat(net), file="rig.yaml")
 
 
