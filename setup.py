@@ -23,6 +23,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*", "benchmarks"]),
+    package_data={f"{PACKAGE}.view": ["static/*"]},   # the view's page: no CDN
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -34,10 +35,11 @@ setup(
     ],
     # The ROS 2 client libraries come from the user's ROS 2 install, or from
     # PyPI via the `ros` extra / requirements files: never forced here.
-    install_requires=["numpy", "scipy", "rosbags>=0.10", "pyyaml", "matplotlib", "mcap", "tqdm"],
+    install_requires=["numpy", "scipy", "rosbags>=0.10", "pyyaml", "matplotlib", "mcap", "tqdm",
+                      "foxglove-sdk"],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
-        "test": ["pytest", "mcap"],
+        "test": ["pytest", "mcap", "selenium"],
     },
     zip_safe=True,
     maintainer="clutch_twin developers",

@@ -73,6 +73,7 @@ _EXTERNAL = [
     ("clutch_twin.bag.info", "add_info_parser"),
     ("clutch_twin.bench.sweep", "add_sweep_parser"),
     ("clutch_twin.analysis.cli", "add_analyze_parser"),
+    ("clutch_twin.view.server", "add_view_parser"),
 ]
 
 
