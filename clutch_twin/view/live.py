@@ -6,9 +6,12 @@ it looks at the ROS graph and subscribes to each new topic of the namespace
 
 Cost: an rclpy callback per message would cost a third of a core per 1 kHz
 topic (DESIGN §3).  The data topics are therefore subscribed BEST_EFFORT with
-KEEP_LAST 1 in a callback group no executor runs, and a timer takes the latest
-message of each at ``rate`` (50 Hz): the middleware keeps overwriting one
-sample, Python touches 50 per second and topic -- decimation by sampling.
+KEEP_LAST 1 in a callback group no executor runs (and without QoS event
+handlers, so they add nothing to the executor's wait set), and a thread of
+the node takes the latest message of each at ``rate`` (50 Hz): the middleware
+keeps overwriting one sample, Python touches 50 per second and topic --
+decimation by sampling -- and the executor wakes only for the state topics,
+the services and the discovery timer.
 ``estop``, ``controller/status`` and ``/diagnostics``
 (diagnostic_msgs/DiagnosticArray, whether or not a node publishes it yet) are
 low-rate state: reliable, every message through the executor.
@@ -20,9 +23,11 @@ controller's ``controller/start`` and ``controller/abort`` services
 from __future__ import annotations
 
 import threading
+import time
 from typing import Any
 
 from rclpy.callback_groups import CallbackGroup
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
@@ -147,9 +152,12 @@ class ViewNode(Node):
         self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics, STATE_QOS)
         self._state_topics = {self.resolve_topic_name("controller/status"),
                               self.resolve_topic_name("estop"), DIAGNOSTICS}
-        self.create_timer(1.0 / rate, self.poll)
         self.create_timer(discovery_period, self.discover)
         self.discover()
+        self._period = 1.0 / rate
+        self._stop = threading.Event()
+        self._poller = threading.Thread(target=self._poll_loop, name="view-poll", daemon=True)
+        self._poller.start()
 
     # ------------------------------------------------------------ topics
     def _now(self) -> float:
@@ -173,9 +181,11 @@ class ViewNode(Node):
             if types[0] in (STATUS_TYPE, DIAGNOSTIC_ARRAY_TYPE):
                 self._skipped.add(name)
                 continue
-            sub = self.create_subscription(cls, name, _never, SAMPLE_QOS, raw=True,
-                                           callback_group=self._polled)
-            self._subs[name] = (sub, types[0], cls)
+            with self._lock:
+                sub = self.create_subscription(
+                    cls, name, _never, SAMPLE_QOS, raw=True, callback_group=self._polled,
+                    event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+                self._subs[name] = (sub, types[0], cls)
             if self.bridge is not None:
                 self.bridge.advertise(name, types[0])
         if self.bridge is not None:
@@ -189,23 +199,48 @@ class ViewNode(Node):
         """Full-rate subscriptions for the topics a Foxglove client subscribed to."""
         for name, (_, msgtype, cls) in self._subs.items():
             wanted = self.bridge.has_sinks(name)
-            if wanted and name not in self._full:
-                self._full[name] = self.create_subscription(
-                    cls, name, _never, reliable_qos(1000), raw=True, callback_group=self._polled)
-            elif not wanted and name in self._full:
-                self.destroy_subscription(self._full.pop(name))
+            with self._lock:
+                if wanted and name not in self._full:
+                    self._full[name] = self.create_subscription(
+                        cls, name, _never, reliable_qos(1000), raw=True,
+                        callback_group=self._polled,
+                        event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+                elif not wanted and name in self._full:
+                    self.destroy_subscription(self._full.pop(name))
+
+    def _poll_loop(self) -> None:
+        due = time.monotonic()
+        while not self._stop.is_set():
+            due += self._period
+            delay = due - time.monotonic()
+            if delay < -self._period:
+                due = time.monotonic()   # fell behind (a loaded machine): no burst to catch up
+            elif delay > 0 and self._stop.wait(delay):
+                break
+            with self._lock:
+                if self._stop.is_set():
+                    break
+                try:
+                    self.poll()
+                except Exception as exc:  # noqa: BLE001 - the context went away at shutdown
+                    if self.context.ok():
+                        self.get_logger().error(f"poll failed: {exc}")
+                    break
+
+    def destroy_node(self) -> None:
+        self._stop.set()
+        if self._poller.is_alive() and self._poller is not threading.current_thread():
+            self._poller.join(timeout=2.0)
+        super().destroy_node()
 
     def poll(self) -> None:
         """Take the newest message of every data topic (and, for Foxglove, all of some)."""
         now = self._now()
         for name, (sub, msgtype, cls) in list(self._subs.items()):
-            got = None
-            while True:
-                with sub.handle:
-                    nxt = sub.handle.take_message(sub.msg_type, True)
-                if nxt is None:
-                    break
-                got = nxt
+            # KEEP_LAST 1: one take empties the queue (a sample arriving meanwhile waits
+            # for the next poll)
+            with sub.handle:
+                got = sub.handle.take_message(sub.msg_type, True)
             if got is not None:
                 self.taken += 1
                 self._add(name, msgtype, cls, got[0], now)

@@ -74,7 +74,7 @@ class Chart {
       this.legend.appendChild(item);
     });
   }
-  draw(t0, t1, xlabel) {
+  draw(t0, t1, xlabel, origin) {
     const c = this.canvas, dpr = window.devicePixelRatio || 1;
     const w = c.clientWidth, h = c.clientHeight;
     if (c.width !== Math.round(w * dpr) || c.height !== Math.round(h * dpr)) {
@@ -105,7 +105,8 @@ class Chart {
     }
     g.textAlign = "center"; g.textBaseline = "top";
     const xs = niceStep(t1 - t0, 6);
-    for (let t = Math.ceil(t0 / xs) * xs; t <= t1; t += xs) {
+    const o = origin === undefined ? 0 : origin;   // ticks at o + k * step
+    for (let t = o + Math.ceil((t0 - o) / xs - 1e-9) * xs; t <= t1 + 1e-9; t += xs) {
       const x = Math.round(X(t)) + 0.5;
       g.beginPath(); g.moveTo(x, T); g.lineTo(x, T + ph); g.stroke();
       g.fillText(xlabel(t, xs), x, T + ph + 3);
@@ -165,8 +166,8 @@ function addPoints(points, trimBefore) {
   }
 }
 
-function drawAll(t0, t1, xlabel) {
-  for (const ch of charts.values()) if (ch.el.isConnected) ch.draw(t0, t1, xlabel);
+function drawAll(t0, t1, xlabel, origin) {
+  for (const ch of charts.values()) if (ch.el.isConnected) ch.draw(t0, t1, xlabel, origin);
   stats.draws++;
 }
 
@@ -313,7 +314,7 @@ function startLive() {
   function frame(ts) {
     if (dirty || ts - lastDraw > 100) {
       const t1 = Date.now() / 1000 + offset;
-      drawAll(t1 - Math.min(WINDOW, 20), t1, xlabel);
+      drawAll(t1 - Math.min(WINDOW, 20), t1, xlabel, t1);   // ticks at 0, -5 s, ... from now
       if (dirty) recordLatency();
       dirty = false; lastDraw = ts;
     }
