@@ -301,7 +301,7 @@ class ViewNode(Node):
         client = self._triggers.get(action)
         if client is None:
             raise ValueError(f"unknown command {action!r} (known: {', '.join(COMMANDS)})")
-        service = client.srv_name
+        service = self.resolve_service_name(client.srv_name)
         if not client.wait_for_service(timeout_sec=timeout):
             return False, f"{service} is not available (is the controller running?)"
         done = threading.Event()
