@@ -199,6 +199,7 @@ def test_view_of_a_missing_bag_exits_2_naming_it(tmp_path: Path, capsys) -> None
 
 @pytest.mark.parametrize(("args", "message"), [
     (["--port", "70000"], "--port 70000: must be 0..65535"),
+    (["--foxglove-port", "-1"], "--foxglove-port -1: must be 0..65535"),
     (["--rate", "0"], "--rate 0.0: must be in (0, 1000] Hz"),
     (["--bag", "b", "--allow-commands"], "--allow-commands and --foxglove need a live bench"),
     (["--bag", "b", "--foxglove"], "--allow-commands and --foxglove need a live bench"),

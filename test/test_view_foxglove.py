@@ -62,3 +62,16 @@ def test_foxglove_client_gets_the_bench_topics_as_ros2_cdr(processes: Processes,
         assert periods[len(periods) // 2] == 1_000_000, periods   # ns: the device period
     finally:
         ws.close()
+
+
+def test_foxglove_port_in_use_exits_2_naming_it(capsys) -> None:
+    import socket
+
+    from clutch_twin.cli import main
+
+    with socket.socket() as busy:
+        busy.bind(("127.0.0.1", 0))
+        busy.listen()
+        port = busy.getsockname()[1]
+        assert main(["view", "--port", "0", "--foxglove", "--foxglove-port", str(port)]) == 2
+    assert f"cannot serve Foxglove on 127.0.0.1:{port}" in capsys.readouterr().err

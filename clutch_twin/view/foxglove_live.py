@@ -14,11 +14,13 @@ from __future__ import annotations
 import threading
 from typing import Any
 
+from clutch_twin.view.server import ViewError
+
 __all__ = ["FoxgloveBridge", "FoxgloveError"]
 
 
-class FoxgloveError(RuntimeError):
-    """foxglove-sdk is missing or its server cannot start."""
+class FoxgloveError(ViewError):
+    """foxglove-sdk is missing or its server cannot start (exit code 2)."""
 
 
 class FoxgloveBridge:

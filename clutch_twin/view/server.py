@@ -309,6 +309,8 @@ class ViewHandler(BaseHTTPRequestHandler):
 def _check(args: argparse.Namespace) -> None:
     if not 0 <= args.port <= 65535:
         raise ViewError(f"--port {args.port}: must be 0..65535 (0 = any free port)")
+    if not 0 <= args.foxglove_port <= 65535:
+        raise ViewError(f"--foxglove-port {args.foxglove_port}: must be 0..65535")
     if not args.rate > 0 or args.rate > 1000:
         raise ViewError(f"--rate {args.rate}: must be in (0, 1000] Hz")
     if not args.window > 0:
