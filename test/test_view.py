@@ -192,6 +192,40 @@ def test_bag_payload_has_the_bench_panels_decimated_and_the_program_events(run_b
     json.dumps(payload, allow_nan=False)   # what the server sends
 
 
+def test_bag_state_events_carry_trips_estop_and_diagnostics(tmp_path: Path) -> None:
+    from clutch_twin.bag.messages import encode_bool, encode_status
+    from clutch_twin.bag.writer import BagWriter, default_typestore
+
+    ts = default_typestore()
+    DA, DS, KV, Header, Time = (ts.types[n] for n in (
+        "diagnostic_msgs/msg/DiagnosticArray", "diagnostic_msgs/msg/DiagnosticStatus",
+        "diagnostic_msgs/msg/KeyValue", "std_msgs/msg/Header", "builtin_interfaces/msg/Time"))
+    t0 = 1_000_000_000_000
+    with BagWriter(tmp_path / "bag") as bag:
+        status = bag.add_topic("/bench/controller/status", STATUS_TYPE)
+        estop = bag.add_topic("/bench/estop", BOOL_TYPE)
+        diag = bag.add_topic("/diagnostics", DIAGNOSTIC_ARRAY_TYPE)
+        bag.write(status, t0 + 100_000_000, encode_status(
+            "", 2, "aborted", "powder_brake", {"state": "aborted",
+                                               "reason": "brake slip power 9 kW"}))
+        bag.write(estop, t0 + 110_000_000, encode_bool(True))
+        msg = DA(header=Header(stamp=Time(sec=1000, nanosec=500_000_000), frame_id=""),
+                 status=[DS(level=2, name="powder_brake", message="tripped",
+                            hardware_id="powder_brake",
+                            values=[KV(key="slip_power", value="9000")])])
+        bag.write(diag, t0 + 500_000_000, ts.serialize_cdr(msg, DIAGNOSTIC_ARRAY_TYPE))
+    payload = load_bag(tmp_path / "bag")
+    kinds = [(e["t"], e["kind"]) for e in payload["events"]]
+    assert kinds == [(0.0, "status"), (0.01, "estop"), (0.4, "diagnostics")]
+    assert payload["events"][0]["data"]["hardware_id"] == "powder_brake"
+    assert payload["events"][1]["data"] is True
+    assert payload["events"][2]["data"] == [{"level": 2, "name": "powder_brake",
+                                             "message": "tripped",
+                                             "hardware_id": "powder_brake",
+                                             "values": {"slip_power": "9000"}}]
+    assert payload["panels"] == []
+
+
 def test_view_of_a_missing_bag_exits_2_naming_it(tmp_path: Path, capsys) -> None:
     assert main(["view", "--bag", str(tmp_path / "nope")]) == 2
     assert "nope: no such bag" in capsys.readouterr().err
