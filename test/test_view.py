@@ -398,12 +398,16 @@ def test_event_stream_sends_a_snapshot_then_new_samples(served: Served) -> None:
         served.model.add("/bench/sensors/pressure/k1", FLUID_PRESSURE_TYPE, 10.1,
                          {"fluid_pressure": 2.0}, True)
         served.model.on_estop(True, 10.1)
-        update = next_event()
-        points = first["points"].get("/bench/sensors/pressure/k1:fluid_pressure", [[], []])[1]
-        points += update["points"]["/bench/sensors/pressure/k1:fluid_pressure"][1]
-        if "state" not in update:
+        sid = "/bench/sensors/pressure/k1:fluid_pressure"
+        points = first["points"].get(sid, [[], []])[1]
+        state = None
+        for _ in range(10):   # the hub may split the news over several events
             update = next_event()
-        assert points == [1.0, 2.0] and update["state"]["estop"]["active"] is True
+            points += update.get("points", {}).get(sid, [[], []])[1]
+            state = update.get("state", state)
+            if state is not None and len(points) >= 2:
+                break
+        assert points == [1.0, 2.0] and state["estop"]["active"] is True
     finally:
         conn.close()
 
