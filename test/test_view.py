@@ -128,6 +128,21 @@ def test_snapshot_and_updates_give_a_new_page_every_sample_once() -> None:
     assert page == [float(i) for i in range(30)]
 
 
+def test_every_program_state_reaches_the_page_in_order() -> None:
+    model = ViewModel()
+    for state in ("idle", "idle", "running", "running", "done"):
+        model.on_status({"level": 0, "name": "p", "message": state, "hardware_id": "controller",
+                         "values": {"step": "0", "state": state}}, 1.0)
+    model.on_status({"level": 2, "name": "", "message": "aborted", "hardware_id": "drive_motor",
+                     "values": {"state": "aborted", "reason": "watchdog"}}, 1.0)
+    with model.lock:
+        update = model.take_update_locked(2.0)
+        assert model.take_update_locked(2.1) is None
+    assert update["transitions"] == ["idle", "running", "done"]
+    assert update["state"]["program"]["state"] == "done"
+    assert update["state"]["trips"]["drive_motor"]["reason"] == "watchdog"
+
+
 def test_bench_state_tells_program_status_from_device_trips_and_estop_release_clears_them(
 ) -> None:
     state = BenchState()

@@ -219,9 +219,6 @@ def test_live_page_charts_the_bench_and_follows_the_program_idle_running_done(
     assert token is not None
     with chromium(tmp_path) as driver:
         driver.get(url + "#token=" + token)
-        driver.execute_script(
-            "window.seen = []; setInterval(() => { const s = window.viewStats.state;"
-            " if (s && window.seen[window.seen.length - 1] !== s) window.seen.push(s); }, 20);")
         page_until(driver, "window.viewStats.state === 'idle'", what="program state idle")
         page_until(driver, "window.viewStats.panels >= 5 && window.viewStats.samples > 500",
                    what="charts receiving data")
@@ -246,16 +243,22 @@ def test_live_page_charts_the_bench_and_follows_the_program_idle_running_done(
                    what="the valve command chart")
         time.sleep(1.5)   # into the engagement: pressure up, the charts moving
         running = screenshot(driver, tmp_path, "view_live_running.png")
-        # every chart has samples of the last 3 s
-        recent = driver.execute_script(
+        # every chart has samples; those of the periodic topics (sensors, truth) recent ones
+        counts = driver.execute_script(
             "const now = Date.now() / 1000, out = {};"
-            "for (const ch of document.querySelectorAll('.chart')) out[ch.dataset.panel] = 0;"
-            "for (const s of window.viewSeries.values()) if (s.chart)"
-            "  out[s.chart.panel.id] += s.t.filter(t => t > now - 3).length;"
+            "for (const ch of document.querySelectorAll('.chart'))"
+            "  out[ch.dataset.panel] = [0, 0];"
+            "for (const s of window.viewSeries.values()) if (s.chart) {"
+            "  const c = out[s.chart.panel.id]; c[0] += s.t.length;"
+            "  c[1] += s.t.filter(t => t > now - 3).length; }"
             "return out;")
-        assert recent and all(n > 0 for n in recent.values()), recent
+        assert counts and all(n > 0 for n, _ in counts.values()), counts
+        periodic = {k: v for k, v in counts.items() if k.startswith(("sensors/", "truth/"))
+                    or k in ("pressure", "temperature")}
+        assert len(periodic) >= 5 and all(r > 0 for _, r in periodic.values()), counts
         page_until(driver, "window.viewStats.state === 'done'", what="state done")
-        assert driver.execute_script("return window.seen") == ["idle", "running", "done"]
+        assert driver.execute_script("return window.viewStats.transitions") == \
+            ["idle", "running", "done"]
         stats = driver.execute_script("return window.viewStats")
         assert stats["draws"] > 20 and stats["samples"] > 2000 and stats["latencies"]
         screenshot(driver, tmp_path, "view_live_done.png")

@@ -258,6 +258,7 @@ class ViewModel:
         self._maxlen = int(math.ceil(window * rate)) + 1
         self._panels_changed = False
         self._state_changed = False
+        self._transitions: list[str] = []
         self.samples = 0
 
     # ---- feeding
@@ -299,7 +300,12 @@ class ViewModel:
 
     def on_status(self, status: Mapping[str, Any], t: float) -> None:
         with self.lock:
+            before = self.state.program
             self.state.on_status(status, t)
+            after = self.state.program
+            if after is not before and (before is None or after["state"] != before["state"]):
+                # every program state reaches the page, even two within one push period
+                self._transitions.append(after["state"])
             self._state_changed = True
 
     def on_estop(self, active: bool, t: float) -> None:
@@ -332,6 +338,9 @@ class ViewModel:
         if self._state_changed:
             update["state"] = self.state.as_dict()
             self._state_changed = False
+        if self._transitions:
+            update["transitions"] = self._transitions
+            self._transitions = []
         return update if len(update) > 1 else None
 
     def snapshot_locked(self, now: float) -> dict[str, Any]:
@@ -342,7 +351,7 @@ class ViewModel:
             n = len(s.points) - len(s.pending)
             if n > 0:
                 points[s.sid] = _columns(list(s.points)[:n])
-        return {"now": now, "panels": self.panels_locked(), "points": points,
+        return {"now": now, "snapshot": True, "panels": self.panels_locked(), "points": points,
                 "state": self.state.as_dict()}
 
 

@@ -8,7 +8,7 @@ const COLORS = ["#4fa3ff", "#ff8c42", "#5ed17c", "#e85d75", "#c38bff", "#f2d14b"
                 "#3fd6d0", "#ff6fd8", "#a0b4c8", "#9ad14b"];
 const stats = window.viewStats = {
   mode: null, connected: false, updates: 0, samples: 0, draws: 0, panels: 0,
-  latencies: [], state: null, lastCommand: null,
+  latencies: [], state: null, lastCommand: null, transitions: [],
 };
 const $ = (id) => document.getElementById(id);
 let META = null, TOKEN = "", WINDOW = 30;
@@ -308,6 +308,11 @@ function startLive() {
     offset = u.now - Date.now() / 1000;
     if (u.panels) setPanels(u.panels);
     if (u.points) { addPoints(u.points, u.now - WINDOW); dirty = true; }
+    const snapshotState = u.state && u.state.program ? u.state.program.state : null;
+    // every program state in order: the snapshot's, then the transitions the server saw
+    for (const s of u.snapshot ? (snapshotState ? [snapshotState] : []) : u.transitions || []) {
+      if (stats.transitions[stats.transitions.length - 1] !== s) stats.transitions.push(s);
+    }
     if (u.state) { lastState = u.state; showState(u.state); }
   };
   const xlabel = (t, step) => secondsLabel(t - (Date.now() / 1000 + offset), step);
