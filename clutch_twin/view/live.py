@@ -53,6 +53,10 @@ SAMPLE_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
                         history=HistoryPolicy.KEEP_LAST, depth=1,
                         durability=DurabilityPolicy.VOLATILE)
 STATE_QOS = reliable_qos(10)
+#: /diagnostics: best-effort matches publishers of either reliability (1 Hz on this host)
+DIAGNOSTICS_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
+                             history=HistoryPolicy.KEEP_LAST, depth=50,
+                             durability=DurabilityPolicy.VOLATILE)
 _NS = 1_000_000_000
 
 
@@ -149,7 +153,8 @@ class ViewNode(Node):
         self.create_subscription(DiagnosticStatus, "controller/status", self._on_status,
                                  STATE_QOS, raw=True)
         self.create_subscription(Bool, "estop", self._on_estop, STATE_QOS)
-        self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics, STATE_QOS)
+        self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics,
+                                 DIAGNOSTICS_QOS)
         self._state_topics = {self.resolve_topic_name("controller/status"),
                               self.resolve_topic_name("estop"), DIAGNOSTICS}
         self.create_timer(discovery_period, self.discover)
