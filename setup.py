@@ -23,11 +23,12 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test", "test.*", "benchmarks"]),
+    package_data={f"{PACKAGE}.view": ["static/*"]},   # the view's page: no CDN
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
         (f"share/{PACKAGE}/launch", glob("launch/*.launch.py")),
-        (f"share/{PACKAGE}/config", glob("config/*.yaml")),
+        (f"share/{PACKAGE}/config", glob("config/*.yaml") + glob("config/*.csv")),
         (f"share/{PACKAGE}/config/programs", glob("config/programs/*.yaml")
          + glob("config/programs/*.json")),
         (f"share/{PACKAGE}/config/foxglove", glob("config/foxglove/*.json")),
@@ -38,10 +39,11 @@ setup(
     # The ROS 2 client libraries come from the user's ROS 2 install, or from
     # PyPI via the `ros` extra / requirements files: never forced here.
     install_requires=["numpy", "scipy", "rosbags>=0.10", "pyyaml", "matplotlib", "mcap", "tqdm",
-                      "asammdf", "plotly", "lz4", 'backports.zstd; python_version < "3.14"'],
+                      "asammdf", "plotly", "lz4", 'backports.zstd; python_version < "3.14"',
+                      "foxglove-sdk"],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
-        "test": ["pytest", "mcap", "mcap-ros2-support", "jsonschema", "dask[distributed]"],
+        "test": ["pytest", "mcap", "mcap-ros2-support", "jsonschema", "dask[distributed]", "selenium"],
         # `sweep`/`fit --scheduler`: Dask as the distributed engine (the default process pool needs none)
         "dask": ["dask[distributed]"],
     },

@@ -98,6 +98,7 @@ _EXTERNAL = [
     ("clutch_twin.bag.export", "add_import_mdf_parser"),
     ("clutch_twin.bag.export", "add_export_parser"),
     ("clutch_twin.bag.repair", "add_repair_parser"),
+    ("clutch_twin.view.server", "add_view_parser"),
 ]
 
 
