@@ -40,6 +40,7 @@ from clutch_twin.nodes.wiring import (
 from clutch_twin.bench.config_model import CommonParams, plant_config
 from clutch_twin.bench.network import check_bindings
 from clutch_twin.bench.safety import plant_interlock
+from clutch_twin.nodes.lockstep import LockstepParams
 from clutch_twin.config import ConfigError
 from clutch_twin.physics.drivetrain import Drivetrain, PlantParams
 from clutch_twin.physics.params import ParamError
@@ -99,11 +100,12 @@ class ClutchPlant(BenchNode):
 
     def _declare_plant_parameters(self) -> dict[str, Any]:
         """This node's own parameters from the params file, in file order (declared as given)."""
-        skip = {f.name for f in dataclasses.fields(CommonParams)} | _ROS_OWN
+        skip = ({f.name for f in dataclasses.fields(CommonParams)}
+                | {f.name for f in dataclasses.fields(LockstepParams)} | _ROS_OWN)
         own: dict[str, Any] = {}
         for name, p in self._parameter_overrides.items():
-            if name in skip or name.startswith("qos_overrides."):
-                continue
+            if name in skip or name.startswith("qos_overrides.") or self.has_parameter(name):
+                continue                # the node base's own (common, lockstep, ...) parameters
             if not self.has_parameter(name):
                 self.declare_parameter(name, p.value)
             own[name] = self.get_parameter(name).value
