@@ -25,6 +25,11 @@ def run_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return out
 
 
+def _count(bag: Path, topic: str) -> int:
+    """Messages of ``topic`` in ``bag`` (the run's length moves with the bench)."""
+    return len(read_topics(bag, [topic])[topic].t)
+
+
 def _same_topics(a: Path, b: Path) -> None:
     da, db = read_topics(a), read_topics(b)
     nonempty = {k for k, v in da.items() if len(v) and not k.endswith("controller/status")}
@@ -57,7 +62,7 @@ def test_bag_to_mdf4_to_bag_round_trip_is_exact(run_bag: Path, tmp_path: Path,
     with MDF(str(mf4)) as mdf:
         assert mdf.version == "4.10"
         sig = mdf.get("sensors/pressure/k1.fluid_pressure")
-        assert sig.unit == "Pa" and len(sig.samples) == 5098
+        assert sig.unit == "Pa" and len(sig.samples) == _count(run_bag, "sensors/pressure/k1")
 
 
 def test_exported_topics_can_be_restricted(run_bag: Path, tmp_path: Path) -> None:
@@ -76,7 +81,7 @@ def test_csv_export_imports_back_with_its_map(run_bag: Path, tmp_path: Path) -> 
     lines = csv.read_text().splitlines()
     assert lines[0].startswith("# clutch-twin export of")
     assert lines[1].startswith("time_s,sensors/pressure/k1.fluid_pressure,")
-    assert len(lines) == 2 + 5098
+    assert len(lines) == 2 + _count(run_bag, "sensors/pressure/k1")
     assert main(["import-csv", str(csv), "--map", str(mp), "--out", str(back)]) == 0
     a = read_topics(run_bag, ["sensors/pressure/k1", "truth/joint_states"])
     b = read_topics(back, ["sensors/pressure/k1", "truth/joint_states"])
@@ -92,9 +97,11 @@ def test_csv_export_of_topics_with_different_rasters_leaves_nan_not_interpolatio
     assert main(["export", str(run_bag), "--format", "csv", "--out", str(csv), "--topics",
                  "sensors/temperature/k1", "truth/temperature/k1"]) == 0
     table = np.genfromtxt(csv, delimiter=",", skip_header=2)
-    assert table.shape == (509, 3)  # the 10 Hz stamps are a subset of the 100 Hz ones
-    assert np.count_nonzero(np.isfinite(table[:, 1])) == 50
-    assert np.count_nonzero(np.isfinite(table[:, 2])) == 509
+    n10, n100 = _count(run_bag, "sensors/temperature/k1"), _count(run_bag, "truth/temperature/k1")
+    assert n100 > 5 * n10 > 0
+    assert table.shape == (n100, 3)  # the 10 Hz stamps are a subset of the 100 Hz ones
+    assert np.count_nonzero(np.isfinite(table[:, 1])) == n10
+    assert np.count_nonzero(np.isfinite(table[:, 2])) == n100
 
 
 # --------------------------------------------------------------------------- asammdf-written files

@@ -365,3 +365,18 @@ def test_undecodable_internal_and_truth_buffers_are_rejected_without_crashing() 
         n = len(bench.msgs["truth/joint_states"])
         bench.wait_for("truth/joint_states", since=n + 50)   # the bench keeps running
         assert math.isfinite(plant.motor_torque)
+
+
+def test_torque_speed_sensor_node_measures_the_inertia_its_params_place_it_on() -> None:
+    """``torque_speed_sensor.input_at`` moves the DDS sensor as it moves the in-process one:
+    the input sensor placed on ``output_shaft`` reads the output speed (initial state held:
+    (2200 - 1000) r/min / ratio 2 = 62.8 rad/s), still published as joint ``input_shaft``."""
+    record = {"sensors/torque_speed/input": JointState, "truth/joint_states": JointState}
+    with composed_bench(["clutch_plant", "torque_speed_sensor"], record=record,
+                        overrides={"torque_speed_sensor": {"input_at": "output_shaft"}}) as bench:
+        truth = bench.wait_for("truth/joint_states")
+        w_out = joint(truth, "output_shaft", "velocity")
+        assert w_out == pytest.approx(62.83, abs=0.5)
+        msg = bench.wait_for("sensors/torque_speed/input",
+                             lambda m: abs(m.velocity[0] - w_out) < 0.01 * w_out)
+        assert list(msg.name) == ["input_shaft"]

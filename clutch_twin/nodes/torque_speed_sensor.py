@@ -1,7 +1,8 @@
 """Node ``torque_speed_sensor``: the torque/speed sensors on the input and output shafts.
 
 On each ``truth/joint_states`` message it advances the four sensor channels
-(speed and torque of ``input_shaft`` and ``output_shaft``; ``dt`` from the
+(speed and torque of the network inertias ``input_at`` and ``output_at``, by
+default ``input_shaft`` and ``output_shaft``; ``dt`` from the
 stamps) and, when the stamp enters a new period of ``rate``, publishes one
 reading per shaft: ``sensors/torque_speed/input`` and ``.../output``
 (sensor_msgs/JointState, one joint ``input_shaft`` / ``output_shaft``,
@@ -37,6 +38,9 @@ class TorqueSpeedSensor(BenchNode):
             self, TorqueSpeedSensorParams)
         p = self.params
         self.shafts = {}
+        # the network inertia each sensor sits on (``input_at``/``output_at``, as in-process);
+        # the published joint keeps the side's name (``input_shaft``/``output_shaft``)
+        self._at = {"input": p.input_at, "output": p.output_at}
         for side, joint in SHAFT_JOINTS.items():
             self.shafts[side] = (speed_sensor(p, joint, SEED), torque_sensor(p, joint, SEED),
                                  JointStateEncoder([joint]),
@@ -50,11 +54,11 @@ class TorqueSpeedSensor(BenchNode):
         self.announce(f"{self.params.rate:g} Hz")
 
     def _bind(self, names: tuple[str, ...]) -> None:
-        missing = [j for j in SHAFT_JOINTS.values() if j not in names]
+        missing = [j for j in self._at.values() if j not in names]
         if missing:
             raise KeyError(f"no joint {', '.join(missing)} in {list(names)}")
         self._names = names
-        self._index = [(names.index(SHAFT_JOINTS[s]), *self.shafts[s]) for s in SHAFT_JOINTS]
+        self._index = [(names.index(self._at[s]), *self.shafts[s]) for s in SHAFT_JOINTS]
 
     def _on_truth(self, raw: bytes) -> None:
         try:

@@ -47,6 +47,8 @@ def _setpoint(spec: Key) -> dict[str, Any]:
 def _value(spec: Key) -> dict[str, Any]:
     if spec.kind in ("number", "time"):
         out = _number(spec)
+    elif spec.kind == "count":
+        out = {**_number(spec), "type": "integer"}
     elif spec.kind == "string":
         out = {"type": "string", **({"minLength": 1} if spec.required else {})}
     elif spec.kind == "choice":
@@ -119,6 +121,10 @@ def program_schema() -> dict[str, Any]:
     ]
     wait["dependentRequired"] = {"on_timeout": ["timeout"]}
     top = _section("program")
+    # a list of steps may hold repeat blocks (expanded when the program is read)
+    step_or_repeat = {"oneOf": [{"$ref": "#/$defs/step"}, {"$ref": "#/$defs/repeat"}]}
+    for owner in (top, defs["repeat"]):
+        owner["properties"]["steps"]["items"] = step_or_repeat
     return {"$schema": "https://json-schema.org/draft/2020-12/schema", "$id": SCHEMA_ID,
             "title": "clutch_twin shift program",
             "description": "A named sequence of steps run by clutch_twin's program executor "

@@ -78,7 +78,8 @@ class Key:
     """What one program key accepts; the parser and the JSON Schema
     (:mod:`clutch_twin.programs.json_schema`) both read it, so a key is declared once.
 
-    ``kind``: ``number``, ``time`` (s, >= 0; > 0 with ``lo_exclusive``), ``string``,
+    ``kind``: ``number``, ``count`` (a whole number), ``time`` (s, >= 0; > 0 with
+    ``lo_exclusive``), ``string``,
     ``choice`` (one of ``choices``), ``setpoint`` (a number or ``{ramp_to, duration}``),
     ``per_pack`` (mapping pack name → setpoint), or ``section`` (a mapping described by
     ``SECTIONS[section]``) / ``list`` (a list of such mappings).  ``unit`` as in the
@@ -302,6 +303,12 @@ SECTIONS: dict[str, dict[str, Key]] = {
         "ramp_to": Key("number", "value at the end of the ramp", required=True),
         "duration": Key("time", "ramp duration", required=True),
     },
+    "repeat": {
+        "repeat": Key("count", "how many times the steps run", required=True, lo=1.0),
+        "name": Key("string", "label of the block (step names get [name i/N]; default repeat)"),
+        "steps": Key("list", "the steps repeated (steps or repeat blocks)", required=True,
+                     section="step"),
+    },
     "profile": {
         "profile": Key("choice", "profile shape", required=True, choices=tuple(PROFILES)),
         "closure": Key("time", "closure time, kiss point to full engagement", required=True,
@@ -432,8 +439,7 @@ class _Parser:
         for i, item in enumerate(items):
             ikey = f"{key}[{i}]"
             if isinstance(item, dict) and "repeat" in item:
-                d = self.mapping(item, ikey, ("repeat", "name", "steps"),
-                                 required=("repeat", "steps"))
+                d = self.section(item, ikey, "repeat")
                 count = d["repeat"]
                 if isinstance(count, bool) or not isinstance(count, int) or count < 1:
                     raise self.error(self.join(ikey, "repeat"),
