@@ -279,8 +279,9 @@ def test_estop_button_drains_every_valve_and_removes_the_motor_torque(
             assert wait_until(lambda: probe.pressure and probe.pressure[-1] > 0.9e6
                               and probe.motor and probe.motor[-1] > 50.0, WAIT), \
                 (probe.pressure[-3:], probe.motor[-3:])
+            # the controller re-sends its commands at command_rate while the program runs
+            assert wait_until(lambda: probe.valve and probe.valve[-1] == 1.0, WAIT), probe.valve[-3:]
             n_valve = len(probe.valve)
-            assert probe.valve[-1] == 1.0
             driver.find_element("id", "btn-estop").click()
             page_until(driver, "document.getElementById('estop-state').textContent === 'ACTIVE'",
                        what="e-stop ACTIVE")
