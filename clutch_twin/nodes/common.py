@@ -475,13 +475,37 @@ def run_nodes(nodes_factory: Callable[[Context], Sequence[Node]],
             sys.stderr.write(f"{name or _exe_name(argv)}: {exc}\n")
             code = 2
         finally:
+            # A device process whose middleware teardown hangs (seen once in a CI run: a
+            # sensor node ignored SIGINT and SIGTERM after its loop had ended) exits anyway
+            # after TEARDOWN_TIMEOUT; a process that records (``destroy_last``) never does,
+            # it must close its bag.
+            guard = None
+            if not any(getattr(n, "destroy_last", False) for n in nodes):
+                guard = threading.Timer(TEARDOWN_TIMEOUT, _teardown_stuck,
+                                        (name or _exe_name(argv), code))
+                guard.daemon = True
+                guard.start()
             # reverse order, nodes that record (``destroy_last``) after all others, so the
             # bag gets everyone's closing messages (final /diagnostics)
             for node in sorted(reversed(nodes), key=lambda n: bool(getattr(n, "destroy_last",
                                                                            False))):
                 node.destroy_node()
             rclpy.try_shutdown()
+            if guard is not None:
+                guard.cancel()
     return code
+
+
+#: s; longest a device process may spend destroying its nodes and shutting rclpy down
+TEARDOWN_TIMEOUT = 5.0
+
+
+def _teardown_stuck(name: str, code: int) -> None:
+    """Leave a process whose rclpy teardown hangs: its work is done, nothing is lost."""
+    sys.stderr.write(f"{name}: rclpy teardown did not finish within {TEARDOWN_TIMEOUT:g} s; "
+                     "exiting without it\n")
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def _exe_name(argv: Sequence[str]) -> str:
