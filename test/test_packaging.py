@@ -136,7 +136,7 @@ def installed(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str,
             shutil.copy2(path, src / item)
     prefix = root / "prefix"
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-index",
-                    "--no-build-isolation", "--prefix", str(prefix), str(src)],
+                    "--no-build-isolation", "--ignore-installed", "--prefix", str(prefix), str(src)],
                    check=True, cwd=root, capture_output=True, timeout=300)
     site = sysconfig.get_path("purelib", vars={"base": str(prefix), "platbase": str(prefix)})
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
