@@ -110,27 +110,6 @@ class YamlError(Exception):
         self.reason = reason
 
 
-class _Loader(yaml.SafeLoader):
-    """Safe loader that reads ``3e6`` as a float and rejects duplicate keys."""
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
-        seen: dict[Any, int] = {}
-        for key_node, _ in node.value:
-            if isinstance(key_node, yaml.ScalarNode) and key_node.tag == _RCL_TAG:
-                key_node.tag = "tag:yaml.org,2002:str"      # rcl: parameter names are strings
-        for key_node, _ in node.value:
-            if not isinstance(key_node, yaml.ScalarNode) or key_node.tag == "tag:yaml.org,2002:merge":
-                continue
-            key = self.construct_object(key_node)
-            line = key_node.start_mark.line + 1
-            if key in seen:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"duplicate key {key!r} (first at line {seen[key]})",
-                    key_node.start_mark)
-            seen[key] = line
-        return super().construct_mapping(node, deep=deep)
-
-
 # Plain (unquoted) scalars are typed as rcl_yaml_param_parser types them (checked on
 # Jazzy), not as YAML 1.1 (PyYAML) does: bool from y/Y/yes/.../on/off only; int when C
 # strtol(value, 0) consumes all of it without overflow (decimal, 0x hex, 0 octal; no '_',
