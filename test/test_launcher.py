@@ -430,7 +430,7 @@ def test_launch_ends_when_the_program_status_is_final(tmp_path: Path, config: Pa
 def test_launch_stops_after_duration_leaving_a_complete_bag(tmp_path: Path, config: Path,
                                                             ros_env: dict[str, str]) -> None:
     out = tmp_path / "rec"
-    code = launch(config, record=out, duration=1.0, extra_env=ros_env,
+    code = launch(config, record=out, duration=3.0, extra_env=ros_env,
                   executables=["bench_clock"], startup_timeout=30.0, log_dir=tmp_path / "logs")
     assert code == 0, logs(tmp_path)
     clock = [M.decode_clock(r) for r in read_raw(out)["/clock"]]
