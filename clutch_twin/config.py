@@ -165,10 +165,14 @@ def rcl_scalar(text: str) -> Any:
 
 
 class _Loader(yaml.SafeLoader):
-    """Safe loader typing plain scalars as rcl does and rejecting duplicate keys."""
+    """Safe loader typing plain scalars as rcl does (keys stay strings) and rejecting
+    duplicate keys."""
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict:
         seen: dict[Any, int] = {}
+        for key_node, _ in node.value:
+            if isinstance(key_node, yaml.ScalarNode) and key_node.tag == _RCL_TAG:
+                key_node.tag = "tag:yaml.org,2002:str"      # rcl: parameter names are strings
         for key_node, _ in node.value:
             if not isinstance(key_node, yaml.ScalarNode) or key_node.tag == "tag:yaml.org,2002:merge":
                 continue

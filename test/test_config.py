@@ -144,7 +144,7 @@ def test_empty_ros_parameters_mapping_is_allowed(write) -> None:
      "date is not a ROS parameter type"),
     ("drive_motor:\n  ros__parameters: {a: {}}\n", r"drive_motor\.a", "empty mapping"),
     ("drive_motor:\n  ros__parameters: {k-1: 1}\n", r"drive_motor\.k-1", "invalid parameter name"),
-    ("drive_motor:\n  ros__parameters: {1: 1}\n", r"drive_motor\.1", "parameter names must be strings"),
+    ("drive_motor:\n  ros__parameters: {1: 1}\n", r"drive_motor\.1", "invalid parameter name"),
     ("drive_motor:\n  ros__parameters:\n    a: 1\n    a: 2\n", "line 4", r"duplicate key 'a' \(first at line 3\)"),
     ("drive_motor:\n  ros__parameters:\n    k1: {a: 1}\n    k1.a: 2\n", r"drive_motor\.k1\.a", "given twice"),
     ("drive_motor:\n  ros__parameters: {a: 1}\n/**/drive_motor:\n  ros__parameters: {a: 2}\n",

@@ -58,3 +58,10 @@ def write_params(tmp_path):
         p.write_text(text)
         return p
     return write
+
+
+@pytest.mark.parametrize("key", ["y", "n", "on", "Off", "yes", "True", "null", "inf", "nan"])
+def test_parameter_names_stay_strings_where_the_same_text_as_a_value_would_not(write_params, key):
+    text = f"/**/clutch_plant:\n  ros__parameters:\n    shaft:\n      {key}: 2.5\n"
+    got = load_params_file(write_params(text)).get("clutch_plant")
+    assert got == {f"shaft.{key}": 2.5}
