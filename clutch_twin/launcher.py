@@ -111,7 +111,8 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
     pf = load_params_file(config_path)
     packs = pack_names(pf)
     if executables is None:
-        names = [s.executable for s in device_specs()] + (["controller"] if controller else [])
+        names = ([s.executable for s in device_specs(pf.nodes)]
+                 + (["controller"] if controller else []))
     else:
         names = list(dict.fromkeys(executables))
         if not controller:

@@ -5,7 +5,8 @@
         [lockstep:=true|false]
 
 The nodes come from the one node table, ``clutch_twin.nodes.table`` (the
-same table ``clutch-twin launch`` uses): one ``launch_ros`` Node per device,
+same table ``clutch-twin launch`` uses): one ``launch_ros`` Node per device
+the params file has a section for (``bench_device_specs``),
 in namespace ``bench``, each with the params file ``config``; the controller
 (with ``program``) starts ``controller_delay`` seconds after the others so
 that the recorder (started when ``record`` is not empty) holds the whole
@@ -28,7 +29,7 @@ from launch_ros.actions import Node
 from launch_ros.substitutions import FindPackageShare
 
 from clutch_twin.launcher import lockstep_participants, write_effective_config
-from clutch_twin.nodes.table import NAMESPACE, by_name, device_specs
+from clutch_twin.nodes.table import NAMESPACE, bench_device_specs, by_name
 
 PACKAGE = "clutch_twin"
 
@@ -52,14 +53,15 @@ def _bench(context, *args, **kwargs) -> list:
     with_controller = _true(LaunchConfiguration("controller").perform(context))
     lockstep = _true(LaunchConfiguration("lockstep").perform(context))
     delay = float(LaunchConfiguration("controller_delay").perform(context))
-    specs = [*device_specs(), *([by_name("controller")] if with_controller else [])]
+    devices = bench_device_specs(config)       # the devices the params file has sections for
+    specs = [*devices, *([by_name("controller")] if with_controller else [])]
     extra: dict = {}
     actions: list = []
     if lockstep:
         participants = lockstep_participants(specs)
         extra = {"use_sim_time": True, "lockstep_nodes": participants}
         actions.append(_node("bench_clock", [config, {"lockstep_nodes": participants}]))
-    actions += [_node(spec.executable, [config, extra]) for spec in device_specs()]
+    actions += [_node(spec.executable, [config, extra]) for spec in devices]
     if record:
         recorder = _node("recorder", [config, {"output": record, "storage": storage},
                                       {"use_sim_time": True} if lockstep else {}])

@@ -94,6 +94,30 @@ def test_table_names_match_setup_py_and_the_config_loader() -> None:
     assert all(s.module == f"clutch_twin.nodes.{s.executable}" for s in table.NODES)
 
 
+@pytest.mark.parametrize("sections, expected", [
+    ((), list(table.DEFAULT_DEVICES)),
+    (("bench_clock", "recorder"), list(table.DEFAULT_DEVICES)),
+    (("temperature_sensor", "clutch_plant", "controller", "drive_motor"),
+     ["drive_motor", "clutch_plant", "temperature_sensor"]),
+])
+def test_a_bench_runs_the_devices_its_params_file_has_sections_for(sections, expected) -> None:
+    assert [s.executable for s in table.device_specs(sections)] == expected
+
+
+def test_launch_plan_and_launch_file_start_only_the_devices_of_the_params_file(
+        monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    path = tmp_path / "two_devices.yaml"
+    path.write_text("/**:\n  ros__parameters:\n    packs: [k1]\n"
+                    "/**/drive_motor:\n  ros__parameters:\n    idle_speed: 80.0\n"
+                    "/**/clutch_plant:\n  ros__parameters:\n    output_inertia: 2.0\n")
+    assert [s.executable for s in table.bench_device_specs(path)] == ["drive_motor", "clutch_plant"]
+    plan = launch_plan(path, controller=False)
+    assert [s.executable for s in plan.specs] == ["drive_motor", "clutch_plant"]
+    by_exe = _launched(monkeypatch, config=str(path), controller="false")
+    by_exe.pop("_handlers")
+    assert sorted(by_exe) == ["clutch_plant", "drive_motor"]
+
+
 def test_unknown_executable_is_refused_with_the_known_names() -> None:
     with pytest.raises(table.TableError, match="unknown node executable 'valve'.*solenoid_valve"):
         table.by_name("valve")
@@ -289,7 +313,7 @@ def _launched(monkeypatch: pytest.MonkeyPatch, **arguments: str) -> dict[str, di
     args = {e.args[0]: e.kwargs for e in entities if type(e).__name__ == "DeclareLaunchArgument"}
     assert {"config", "program", "record", "lockstep"} <= set(args)
     context = {name: kw["default_value"] for name, kw in args.items()}
-    context.update({"config": "/cfg/bench.yaml", **arguments})
+    context.update({"config": str(REPO / "config" / "hmcvt.yaml"), **arguments})
     opaque = [e for e in entities if type(e).__name__ == "OpaqueFunction"]
     assert len(opaque) == 1
     actions = opaque[0].kwargs["function"](context)

@@ -31,8 +31,8 @@ if TYPE_CHECKING:
     from rclpy.context import Context
     from rclpy.node import Node
 
-__all__ = ["NAMESPACE", "NODES", "NodeSpec", "ROLES", "TableError", "build_nodes", "by_name",
-           "device_specs", "executables", "node_args", "param_arg"]
+__all__ = ["DEFAULT_DEVICES", "NAMESPACE", "NODES", "NodeSpec", "ROLES", "TableError",
+           "bench_device_specs", "build_nodes", "by_name", "device_specs", "executables", "node_args", "param_arg"]
 
 #: Namespace every node of the table runs in (``-r __ns:=/bench``), without slash.
 NAMESPACE = "bench"
@@ -139,9 +139,34 @@ def by_name(executable: str) -> NodeSpec:
     raise TableError(f"unknown node executable {executable!r} (known: {', '.join(executables())})")
 
 
-def device_specs() -> list[NodeSpec]:
-    """The bench devices (role ``device``), in start order."""
-    return [s for s in NODES if s.device]
+#: The devices of the wet-pack benches (HMCVT, single clutch, separation), in start order: what
+#: a params file without any device section runs.
+DEFAULT_DEVICES: tuple[str, ...] = (
+    "solenoid_valve", "drive_motor", "clutch_plant", "powder_brake",
+    "torque_speed_sensor", "pressure_sensor", "temperature_sensor")
+
+
+def device_specs(sections: Iterable[str] | None = None) -> list[NodeSpec]:
+    """The bench devices (role ``device``) in start order.
+
+    A bench runs the devices its params file has a section for: ``sections``
+    are the file's node sections (:attr:`clutch_twin.config.ParamsFile.nodes`).
+    Without ``sections``, or when the file has no device section at all, the
+    :data:`DEFAULT_DEVICES`.
+    """
+    present = set(sections or ())
+    chosen = [s for s in NODES if s.device and s.executable in present]
+    if not chosen:
+        chosen = [s for s in NODES if s.device and s.executable in DEFAULT_DEVICES]
+    return chosen
+
+
+def bench_device_specs(config_path: str | os.PathLike[str]) -> list[NodeSpec]:
+    """:func:`device_specs` of the params file at ``config_path`` (read and validated; a bad
+    file raises :class:`clutch_twin.config.ConfigError` naming file and key)."""
+    from clutch_twin.config import load_params_file
+
+    return device_specs(load_params_file(config_path).nodes)
 
 
 # ------------------------------------------------------------------ arguments
@@ -206,8 +231,12 @@ def build_nodes(config_path: str | os.PathLike[str] | None, context: Context, *,
     """
     from rclpy.parameter import Parameter
 
-    names = list(executables) if executables is not None else [s.executable
-                                                               for s in device_specs()]
+    if executables is not None:
+        names = list(executables)
+    elif config_path is not None:
+        names = [s.executable for s in bench_device_specs(config_path)]
+    else:
+        names = [s.executable for s in device_specs()]
     specs = [by_name(n) for n in names]
     modules = [s.load() for s in specs]
     nodes: list[Node] = []
