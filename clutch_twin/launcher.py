@@ -92,7 +92,7 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
                 storage: str = "mcap", *, executables: Sequence[str] | None = None,
                 overrides: Mapping[str, Mapping[str, Any]] | None = None,
                 force: bool = False, sim_time: float | None = None,
-                lockstep: bool = False) -> Plan:
+                lockstep: bool = False, lockstep_join: Sequence[str] = ()) -> Plan:
     """Check the inputs and work out the nodes, their stages and parameters.
 
     ``executables`` (default: every device, plus the controller unless
@@ -103,7 +103,9 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
     that factor and runs every other node with ``use_sim_time``.  ``lockstep``
     adds ``bench_clock`` too, runs every node on sim time and makes the devices
     and the controller the participants of the lockstep handshake
-    (:mod:`clutch_twin.nodes.lockstep`, parameter ``lockstep_nodes``).
+    (:mod:`clutch_twin.nodes.lockstep`, parameter ``lockstep_nodes``);
+    ``lockstep_join`` names further participants started by the user (an
+    external controller speaking the handshake), which the bench waits for.
     """
     from clutch_twin.config import ConfigError, load_params_file, pack_names
 
@@ -157,8 +159,15 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
         for exe in params:
             if exe != "bench_clock":
                 params[exe]["use_sim_time"] = True
+    if lockstep_join and not lockstep:
+        raise LaunchError("--lockstep-join needs --lockstep")
     if lockstep:
         participants = lockstep_participants(specs)
+        for name in lockstep_join:
+            if not name or "/" in name or name in participants:
+                raise LaunchError(f"--lockstep-join {name!r}: not a node name of its own "
+                                  f"(participants already: {', '.join(participants)})")
+            participants.append(name)
         for exe in params:
             if exe != "bench_clock":
                 params[exe]["use_sim_time"] = True
@@ -479,7 +488,8 @@ def launch(config: str | os.PathLike[str], program: str | os.PathLike[str] | Non
            overrides: Mapping[str, Mapping[str, Any]] | None = None, force: bool = False,
            startup_timeout: float = 60.0, stop_timeout: float = 10.0,
            log_dir: str | os.PathLike[str] | None = None, sim_time: float | None = None,
-           grace: float = ABORT_GRACE, lockstep: bool = False) -> int:
+           grace: float = ABORT_GRACE, lockstep: bool = False,
+           lockstep_join: Sequence[str] = ()) -> int:
     """Run the bench as ROS processes until it ends; returns the exit code (module doc).
 
     ``executables``, ``overrides`` and ``force``: see :func:`launch_plan`.
@@ -496,7 +506,8 @@ def launch(config: str | os.PathLike[str], program: str | os.PathLike[str] | Non
     if duration is not None and not duration > 0:
         raise LaunchError(f"--duration must be > 0 s, got {duration}")
     plan = launch_plan(config, program, record, controller, storage, executables=executables,
-                       overrides=overrides, force=force, sim_time=sim_time, lockstep=lockstep)
+                       overrides=overrides, force=force, sim_time=sim_time, lockstep=lockstep,
+                       lockstep_join=lockstep_join)
     env = child_env(extra_env)
     if not os.environ.get(DISCOVERY_RANGE_VAR):
         os.environ[DISCOVERY_RANGE_VAR] = env[DISCOVERY_RANGE_VAR]
@@ -702,7 +713,8 @@ def _launch_command(args: argparse.Namespace) -> int:
                       duration=args.duration, composed=args.composed,
                       controller=not args.no_controller, storage=args.storage,
                       force=args.force, startup_timeout=args.startup_timeout,
-                      sim_time=args.sim_time, grace=args.grace, lockstep=args.lockstep)
+                      sim_time=args.sim_time, grace=args.grace, lockstep=args.lockstep,
+                      lockstep_join=args.lockstep_join or ())
     except LaunchError as exc:
         print(f"clutch-twin launch: error: {exc}", file=sys.stderr)
         return 2
@@ -735,6 +747,10 @@ def add_launch_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="lockstep time: bench_clock advances /clock one device period only when "
                         "every device and the controller have published theirs; deterministic, "
                         "independent of CPU load, as fast as the slowest node allows")
+    p.add_argument("--lockstep-join", action="append", metavar="NODE",
+                   help="with --lockstep: node NODE (in namespace /bench, started by you, e.g. "
+                        "an external controller) takes part in the handshake; the bench waits "
+                        "for it every period (repeatable; see clutch_twin.nodes.lockstep)")
     p.add_argument("--grace", type=float, default=ABORT_GRACE, metavar="S",
                    help="after an abort or e-stop keep the devices and the recorder running S "
                         f"seconds, so the bag shows the safe state (default {ABORT_GRACE:g})")

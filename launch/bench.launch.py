@@ -2,7 +2,7 @@
 
     ros2 launch clutch_twin bench.launch.py [config:=FILE] [program:=FILE] [record:=DIR]
         [storage:=mcap|sqlite3] [controller:=true|false] [controller_delay:=S]
-        [lockstep:=true|false]
+        [lockstep:=true|false] [lockstep_join:=NODE[,NODE]]
 
 The nodes come from the one node table, ``clutch_twin.nodes.table`` (the
 same table ``clutch-twin launch`` uses): one ``launch_ros`` Node per device,
@@ -12,7 +12,8 @@ that the recorder (started when ``record`` is not empty) holds the whole
 program.  ``lockstep:=true`` adds ``bench_clock`` and runs every node on its
 lockstep ``/clock`` (``use_sim_time``, ``lockstep_nodes`` = the devices and the
 controller; see ``clutch_twin.nodes.lockstep``), as ``clutch-twin launch
---lockstep`` does.  When the recorder has closed a bag, the effective
+--lockstep`` does; ``lockstep_join`` adds participants you start yourself (an
+external controller speaking the handshake), as ``--lockstep-join``.  When the recorder has closed a bag, the effective
 configuration is written beside it (``clutch_twin_config.yaml``), as
 ``clutch-twin launch`` does.  Machines without ``ros2 launch``:
 ``clutch-twin launch --config ...``.
@@ -57,6 +58,9 @@ def _bench(context, *args, **kwargs) -> list:
     actions: list = []
     if lockstep:
         participants = lockstep_participants(specs)
+        participants += [n.strip() for n in
+                         LaunchConfiguration("lockstep_join").perform(context).split(",")
+                         if n.strip()]
         extra = {"use_sim_time": True, "lockstep_nodes": participants}
         actions.append(_node("bench_clock", [config, {"lockstep_nodes": participants}]))
     actions += [_node(spec.executable, [config, extra]) for spec in device_specs()]
@@ -93,5 +97,8 @@ def generate_launch_description() -> LaunchDescription:
         DeclareLaunchArgument("lockstep", default_value="false",
                               description="lockstep time: bench_clock advances /clock one "
                                           "device period after every node published it"),
+        DeclareLaunchArgument("lockstep_join", default_value="",
+                              description="with lockstep: further participants (node names, "
+                                          "comma-separated) started outside this launch"),
     ]
     return LaunchDescription([*arguments, OpaqueFunction(function=_bench)])

@@ -171,11 +171,14 @@ _HOG = "import sys, time\nend = time.monotonic() + float(sys.argv[1])\nwhile tim
 
 
 @contextlib.contextmanager
-def cpu_hog(processes: int = 2, seconds: float = 240.0) -> Iterator[list[subprocess.Popen[bytes]]]:
+def cpu_hog(processes: int = 2, seconds: float = 240.0,
+            nice: int = 0) -> Iterator[list[subprocess.Popen[bytes]]]:
     """``processes`` busy-loop processes (one core each) that end by themselves after
-    ``seconds`` at the latest, and are killed when the block ends."""
+    ``seconds`` at the latest, and are killed when the block ends; ``nice`` > 0 runs them
+    at that lower priority (background work the bench takes precedence over)."""
     procs = [subprocess.Popen([sys.executable, "-c", _HOG, str(seconds)],
-                              stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL)
+                              stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL,
+                              preexec_fn=(lambda: os.nice(nice)) if nice else None)
              for _ in range(processes)]
     try:
         yield procs

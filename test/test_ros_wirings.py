@@ -3,6 +3,7 @@ and the bench on simulated time."""
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 import time
@@ -14,6 +15,7 @@ import pytest
 from clutch_twin.bag.reader import read_topics
 from clutch_twin.cli import main
 from clutch_twin.launcher import launch
+from rosutil import cpu_hog
 from test_ros_load import last_health
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -42,18 +44,26 @@ def _logs(folder: Path) -> str:
     return "\n".join(f"== {p.name}\n{p.read_text()[-2000:]}" for p in sorted(folder.glob("*.log")))
 
 
+#: What real time holds against the in-process run under the background hog below, asserted
+#: with margin over the worst run measured (module docstring: the figures and how).
+PEAK_BOUND = 0.03      # relative peak |torque| of k1
+LOCK_BOUND = 0.020     # s, lock-up delay after the valve edge
+SLIP_BOUND = 0.020     # s, slip time (compare's slip_duration)
+
+
 @pytest.mark.parametrize("composed", [True, False], ids=["composed", "process_per_device"])
-def test_launch_over_dds_gives_the_peak_and_lock_up_of_the_in_process_run(tmp_path, ros_env, composed):
+def test_real_time_under_a_background_cpu_hog_stays_within_the_measured_bounds(
+        tmp_path, ros_env, composed):
     ref = tmp_path / "inproc"
-    assert main(["run", "--config", str(HMCVT), "--program", str(ENGAGE), "--out", str(ref)]) == 0
+    assert main(["run", "--config", str(HMCVT), "--program", str(ENGAGE), "--out", str(ref),
+                 "--quiet"]) == 0
     dds = tmp_path / "dds"
-    # One process per device takes ~80 % of this 2-core machine (benchmarks/bench_rates.py): a
-    # loaded CI run can starve the controller for 200 ms, which the watchdog rightly trips on.
-    # This test is about the physics, so it gives the watchdog 1 s (test_ros_safety pins 0.2 s).
-    relaxed = {} if composed else {exe: {"watchdog_timeout": 1.0} for exe in ("solenoid_valve", "drive_motor")}
-    code = launch(HMCVT, ENGAGE, record=dds, extra_env=ros_env, startup_timeout=90, composed=composed,
-                  overrides=relaxed,
-                  log_dir=tmp_path / "logs")
+    # a busy loop on every core at nice 19 (work the bench takes precedence over); a starved
+    # controller is no dead one: the watchdog gets room (test_ros_safety pins 0.2 s)
+    relaxed = {exe: {"watchdog_timeout": 2.0} for exe in ("solenoid_valve", "drive_motor")}
+    with cpu_hog(os.cpu_count() or 2, seconds=240.0, nice=19):
+        code = launch(HMCVT, ENGAGE, record=dds, extra_env=ros_env, startup_timeout=120,
+                      composed=composed, overrides=relaxed, log_dir=tmp_path / "logs")
     assert code == 0, "the launched program did not end done:\n" + _logs(tmp_path / "logs")
     peak_ref, lock_ref = engagement(ref)
     peak_dds, lock_dds = engagement(dds)
@@ -61,23 +71,18 @@ def test_launch_over_dds_gives_the_peak_and_lock_up_of_the_in_process_run(tmp_pa
     assert main(["info", str(dds)]) == 0
     code = main(["compare", str(ref), str(dds), "--align", "event", "--json", str(tmp_path / "m.json")])
     metrics = json.loads((tmp_path / "m.json").read_text())
-    # compare's exit code is its verdict
+    # compare's exit code is its verdict (its default spec is stricter than the bounds here)
     assert code == (0 if metrics["passed"] else 1)
     k1 = {m["name"]: m for m in next(c for c in metrics["clutch"] if c["pack"] == "k1")["metrics"]}
-    deviations = {"peak torque": abs(peak_dds / peak_ref - 1.0) / 0.03,
-                  "lock-up": abs(lock_dds - lock_ref) / 0.010,
-                  "slip time": abs(k1["slip_duration"]["difference"]) / 0.010}
+    slip = float(k1["slip_duration"]["difference"])
     plant = last_health(dds)["clutch_plant"]
-    lag_ms = float(plant["max_lag_ms"])
-    # Real time agrees with the in-process run within peak torque 3 % and lock-up / slip time
-    # 10 ms when the devices kept up.  On a loaded machine they fall behind and the physics
-    # with them (test_ros_load.py): then the bag must say so -- a device period late by more
-    # than the 10 ms bound on /diagnostics.  What never passes: a bag outside the bounds
-    # that claims to be faithful.
-    outside = {k: round(v, 2) for k, v in deviations.items() if v > 1.0}
-    assert not outside or lag_ms > 10.0, (
-        f"outside the bounds {outside} (1 = the bound) with a max lag of only {lag_ms} ms: "
-        f"peak {peak_dds:.1f} vs {peak_ref:.1f} N m, lock-up {lock_dds:.4f} vs {lock_ref:.4f} s")
+    assert plant["time"] == "real time" and "late_ticks" in plant     # the bag says how faithful
+    detail = (f"peak {peak_dds:.1f} vs {peak_ref:.1f} N m, lock-up {lock_dds:.4f} vs "
+              f"{lock_ref:.4f} s, slip time {slip * 1e3:+.1f} ms; clutch_plant late ticks "
+              f"{plant['late_ticks']}, max lag {plant['max_lag_ms']} ms")
+    assert abs(peak_dds / peak_ref - 1.0) <= PEAK_BOUND, detail
+    assert abs(lock_dds - lock_ref) <= LOCK_BOUND, detail
+    assert abs(slip) <= SLIP_BOUND, detail
     if composed:
         # ... and the replayer publishes it again (own process, this test's domain)
         done = subprocess.run([sys.executable, "-m", "clutch_twin.cli", "replay", str(dds), "--rate", "4",

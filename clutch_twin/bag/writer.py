@@ -275,6 +275,36 @@ class BagWriter:
             raise BagError(f"{self.path}: negative stamp in write_block")
         self._storage.write_block(handle.id, stamps.astype(np.uint64), payloads)
 
+    def write_merged(self, blocks: Sequence[tuple[TopicHandle, np.ndarray, np.ndarray]],
+                     messages: Sequence[tuple[TopicHandle, int, bytes]] = ()) -> None:
+        """Write blocks ``(handle, stamps_ns, payloads)`` (as :meth:`write_block`) and single
+        messages ``(handle, stamp_ns, data)`` (as :meth:`write`) interleaved in log-time order.
+
+        In the file the messages then follow each other by log time; at equal log time by
+        topic in the order the topics were added (channel id), then in the order given.
+        Each message's bytes are those :meth:`write_block` / :meth:`write` write.
+        """
+        if self._closed:
+            raise BagError(f"{self.path}: the bag is closed")
+        raw_blocks = []
+        for handle, stamps_ns, payloads in blocks:
+            if handle.owner is not self:
+                raise BagError(f"{self.path}: topic handle {handle!r} belongs to another bag")
+            stamps = np.asarray(stamps_ns, dtype=np.int64)
+            if payloads.dtype != np.uint8 or payloads.ndim != 2 \
+                    or payloads.shape[0] != stamps.shape[0]:
+                raise BagError(f"{self.path}: write_merged needs (N, size) uint8 payloads for N "
+                               "stamps")
+            if stamps.size and stamps.min() < 0:
+                raise BagError(f"{self.path}: negative stamp in write_merged")
+            raw_blocks.append((handle.id, stamps.astype(np.uint64), payloads))
+        raw_messages = []
+        for handle, stamp_ns, data in messages:
+            if handle.owner is not self:
+                raise BagError(f"{self.path}: topic handle {handle!r} belongs to another bag")
+            raw_messages.append((handle.id, stamp_ns, data))
+        self._storage.write_merged(raw_blocks, raw_messages)
+
     def flush(self) -> None:
         """Put everything written so far on disk (fsync), as far as the format allows.
 

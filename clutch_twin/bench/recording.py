@@ -4,9 +4,18 @@ The periodic topics (truth, sensors) have a fixed message layout, so their
 values are buffered per topic and serialized in blocks with
 :class:`~clutch_twin.bag.bulk.FixedLayout` (byte-identical to the scalar
 encoders); event topics (commands, e-stop, status) are encoded one by one.
-Everything buffered is written at least every ``window`` messages of a topic
-and on :meth:`BenchRecording.flush`.  The log time written into the bag equals
-the header stamp (simulated time in-process).
+Everything buffered is written at least every ``window`` device periods and
+on :meth:`BenchRecording.flush`.  The log time written into the bag equals the
+header stamp (simulated time in-process).
+
+The file is in log-time order (issue 9, item 7): the blocks of a window and
+the event messages are merged by log time
+(:class:`~clutch_twin.bag.ordered.LogTimeQueue`); at equal log time the
+messages follow the order of the topics in the bag's metadata (channel id:
+the DESIGN §3 topic table's order), then the order recorded.  Messages at the
+stamp of the window's last period wait for the next window, so this order
+does not depend on where the windows fall.  A streaming reader (``mcap cat``,
+``ros2 bag play``) never sees log time go backwards.
 """
 from __future__ import annotations
 
@@ -15,6 +24,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ..bag.bulk import FixedLayout
+from ..bag.ordered import LogTimeQueue
 from ..bag.messages import (JointStateEncoder, encode_bool, encode_float64, encode_fluid_pressure,
                             encode_image_32fc1, encode_status, encode_temperature)
 from ..bag.topics import STATUS_LEVELS, bench_topics, full_name, plate_topics
@@ -64,7 +74,7 @@ class BenchRecording:
             self._buf[f"sensors/clamp_load/{k}"] = _Buffered(FixedLayout(
                 lambda t, v, k=k: encode_wrench_stamped(t, (0.0, 0.0, v[0]), frame_id=k), 1))
         self._clamp_bufs = [(self._buf[f"sensors/clamp_load/{k}"], k) for k in self.actuated]
-        self._events: list[tuple[int, str, bytes]] = []
+        self._queue = LogTimeQueue(writer)
         self._namespace = namespace
         self.packs = list(packs)
         self._periodic: tuple | None = None
@@ -84,6 +94,11 @@ class BenchRecording:
         if bufs is None:
             bufs = self._periodic = self._bind()
         (js, si, so, tp, sp, tt, st) = bufs
+        if len(js[0]) >= self.window:
+            # a window: everything before this period, merged by log time; what comes at
+            # this stamp (an e-stop recorded just before) waits for the next window
+            self.flush_periodic()
+            self._queue.write_before(stamp_ns)
         js[0].append(stamp_ns)
         v = js[1]
         v.extend(truth.position)
@@ -108,8 +123,6 @@ class BenchRecording:
                     stamps.append(stamp_ns)
                     vals.append(source[k])
                     vals.append(0.0)
-        if len(js[0]) >= self.window:
-            self.flush_periodic()
 
     def _bind(self) -> tuple:
         b = self._buf
@@ -143,20 +156,23 @@ class BenchRecording:
 
     def temperature_field(self, stamp_ns: int, k: str, field: np.ndarray) -> None:
         """One ``truth/temperature_field/<k>`` image (32FC1, rows = radius, columns = z)."""
-        self._events.append((stamp_ns, f"truth/temperature_field/{k}",
-                             encode_image_32fc1(stamp_ns, field, k)))
+        self._event(stamp_ns, f"truth/temperature_field/{k}", encode_image_32fc1(stamp_ns, field, k))
 
     def flush_periodic(self) -> None:
-        """Serialize and write the buffered periodic topics."""
+        """Serialize the buffered periodic topics into the queue (written in log-time order)."""
         for rel, b in self._buf.items():
             self._write_block(rel, b)
 
     # -------------------------------------------------------------- events
+    def _event(self, stamp_ns: int, rel: str, data: bytes) -> None:
+        self._queue.message(self.handles[rel], stamp_ns, data)
+        self.count += 1
+
     def command(self, rel: str, stamp_ns: int, value: float) -> None:
-        self._events.append((stamp_ns, rel, encode_float64(value)))
+        self._event(stamp_ns, rel, encode_float64(value))
 
     def estop(self, stamp_ns: int, value: bool) -> None:
-        self._events.append((stamp_ns, "estop", encode_bool(value)))
+        self._event(stamp_ns, "estop", encode_bool(value))
 
     def status(self, stamp_ns: int, program: str, state: str, step: int, step_name: str,
                reason: str, hardware_id: str = "controller", extra: Mapping[str, str] | None = None) -> None:
@@ -164,8 +180,7 @@ class BenchRecording:
         values = {"step": str(step), "step_name": step_name, "state": state, "reason": reason}
         if extra:
             values.update(extra)
-        self._events.append((stamp_ns, "controller/status",
-                             encode_status(program, level, state, hardware_id, values)))
+        self._event(stamp_ns, "controller/status", encode_status(program, level, state, hardware_id, values))
 
     # --------------------------------------------------------------- output
     def _write_block(self, rel: str, b: _Buffered) -> None:
@@ -174,15 +189,12 @@ class BenchRecording:
             return
         stamps = np.array(b.stamps, dtype=np.int64)
         values = np.array(b.values, dtype=np.float64).reshape(n, b.layout.n_values)
-        self.writer.write_block(self.handles[rel], stamps, b.layout.encode_many(stamps, values))
+        self._queue.block(self.handles[rel], stamps, b.layout.encode_many(stamps, values))
         self.count += n
         b.stamps.clear()
         b.values.clear()
 
     def flush(self) -> None:
-        """Serialize and write everything buffered."""
+        """Serialize and write everything buffered (the end of the recording)."""
         self.flush_periodic()
-        for stamp, rel, data in self._events:
-            self.writer.write(self.handles[rel], stamp, data)
-        self.count += len(self._events)
-        self._events.clear()
+        self._queue.write_all()

@@ -40,8 +40,9 @@ payload, untouched (``clutch_twin.bag.reader`` reads both).
 The bag is written into a temporary directory and flushed every
 ``flush_period`` (≤ 1 s); :meth:`Recorder.destroy_node`, which
 :func:`~clutch_twin.nodes.common.run_node` always calls (SIGINT, SIGTERM, end
-of spin), takes what is still queued and closes it: metadata.yaml written,
-directory renamed to ``output``.
+of spin), takes what is still queued and what still arrives (until nothing
+came for 0.3 s, at most 3 s: the devices' last messages, :meth:`Recorder.drain`)
+and closes it: metadata.yaml written, directory renamed to ``output``.
 """
 from __future__ import annotations
 
@@ -94,6 +95,12 @@ class RecorderParams:
                                     "that appear later", min=0.0, min_exclusive=True, max=10.0)
     poll_period: float = param(0.01, "s", "received messages are taken and written this often",
                                min=0.0, min_exclusive=True, max=0.5)
+
+
+#: s; at shutdown the recorder takes messages until none arrived for DRAIN_QUIET, at most
+#: DRAIN_LIMIT (:meth:`Recorder.drain`)
+DRAIN_QUIET = 0.3
+DRAIN_LIMIT = 3.0
 
 
 def default_output() -> str:
@@ -291,17 +298,37 @@ class Recorder(Node):
             self.flushes += 1
 
     def close(self) -> None:
-        """Finish the bag (metadata.yaml, rename to ``output``); idempotent."""
+        """Take what is still arriving (:meth:`drain`), finish the bag (metadata.yaml, rename
+        to ``output``); idempotent."""
         if self._bag is None:
             return
         try:
-            self.poll()
+            self.drain()
         finally:
             bag, self._bag = self._bag, None
             bag.close()
         total = sum(self.counts.values())
         log_late(self, f"recorded {total} message(s) on {len(self.counts)} topic(s) "
                        f"into {self.output}")
+
+    def drain(self, quiet: float = DRAIN_QUIET, limit: float = DRAIN_LIMIT) -> int:
+        """Take messages until none arrived for ``quiet`` [s] (at most ``limit`` [s]).
+
+        The launcher stops the recorder after the devices; what they published last may
+        still be on its way (a starved recorder process has not read its sockets yet).
+        """
+        taken = 0
+        start = time.monotonic()
+        calm = start + quiet
+        while True:
+            n = self.poll()
+            taken += n
+            now = time.monotonic()
+            if n:
+                calm = now + quiet
+            if now >= calm or now >= start + limit:
+                return taken
+            time.sleep(0.02)
 
     def destroy_node(self) -> None:
         try:

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Protocol
+from typing import Protocol, Sequence
 
 import numpy as np
 
@@ -41,11 +41,19 @@ class Storage(Protocol):
                     rihs01: str) -> None: ...
     def write(self, cid: int, stamp_ns: int, data: bytes) -> None: ...
     def write_block(self, cid: int, stamps: np.ndarray, payloads: np.ndarray) -> None: ...
+    def write_merged(self, blocks: Sequence[tuple[int, np.ndarray, np.ndarray]],
+                     events: Sequence[tuple[int, int, bytes]]) -> None: ...
     def flush(self) -> None: ...
     def stats(self) -> Stats: ...
     def close(self, metadata_yaml: str) -> None: ...
     def abort(self) -> None: ...
 
+
+def merged_order(stamps: np.ndarray, cids: np.ndarray) -> np.ndarray:
+    """The order of messages written merged (:meth:`Storage.write_merged`): by log time
+    ``stamps`` [ns], at equal log time by channel id ``cids`` (the order the topics were
+    added), then in the order given (a stable sort)."""
+    return np.lexsort((cids, stamps))
 
 
 def add_span(spans: dict[str, Span], topic: str, count: int, first: int, last: int) -> None:

@@ -14,13 +14,13 @@ import os
 import struct
 import zlib
 from pathlib import Path, PurePath
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 import yaml
 
 from clutch_twin.bag.errors import BagError, BagReadError
-from clutch_twin.bag.storage import ROS_DISTRO, Span, Stats, add_span
+from clutch_twin.bag.storage import ROS_DISTRO, Span, Stats, add_span, merged_order
 
 LIBRARY = "clutch_twin.bag.writer"
 """Library string in the mcap header (what wrote the file)."""
@@ -152,6 +152,103 @@ class McapStorage:
         buf += rec.tobytes()
         self._idx_t[cid].extend(stamps.tolist())
         self._idx_o[cid].extend(range(off, off + n * (31 + size), 31 + size))
+        if len(buf) >= self._chunk_size:
+            self._close_chunk()
+
+    def write_merged(self, blocks: Sequence[tuple[int, np.ndarray, np.ndarray]],
+                     events: Sequence[tuple[int, int, bytes]]) -> None:
+        """Append blocks ``(cid, stamps, payloads)`` and single messages ``(cid, stamp, data)``
+        interleaved in log-time order (ties: channel id, then the order given; see
+        :func:`clutch_twin.bag.storage.merged_order`).
+
+        Blocks with equal stamps are laid out row by row side by side first, so
+        the sorted messages mostly form long contiguous runs that are copied at
+        once: the bytes of each message are those :meth:`write_block` writes.
+        """
+        groups: list[tuple[np.ndarray, list[tuple[int, np.ndarray]]]] = []
+        for cid, stamps, payloads in blocks:
+            if not len(stamps):
+                continue
+            for g_stamps, members in groups:
+                if len(g_stamps) == len(stamps) and np.array_equal(g_stamps, stamps):
+                    members.append((cid, payloads))
+                    break
+            else:
+                groups.append((stamps, [(cid, payloads)]))
+        for _, members in groups:
+            members.sort(key=lambda m: m[0])      # side by side in channel order: long runs
+        src = bytearray()
+        keys_t: list[np.ndarray] = []
+        keys_c: list[np.ndarray] = []
+        offs: list[np.ndarray] = []
+        lens: list[np.ndarray] = []
+        base = 0
+        for stamps, members in groups:
+            n = len(stamps)
+            widths = [31 + p.shape[1] for _, p in members]
+            row = sum(widths)
+            rec = np.empty((n, row), dtype=np.uint8)
+            st = np.ascontiguousarray(stamps, dtype="<u8").view(np.uint8).reshape(n, 8)
+            col = 0
+            for (cid, payloads), w in zip(members, widths):
+                r = rec[:, col:col + w]
+                r[:, 0] = 0x05
+                r[:, 1:9] = np.frombuffer(_U64.pack(w - 9), dtype=np.uint8)
+                r[:, 9:11] = np.frombuffer(_U16.pack(cid), dtype=np.uint8)
+                r[:, 11:15] = 0
+                r[:, 15:23] = st
+                r[:, 23:31] = st
+                r[:, 31:] = payloads
+                keys_t.append(stamps)
+                keys_c.append(np.full(n, cid, dtype=np.uint64))
+                offs.append(np.arange(base + col, base + col + n * row, row, dtype=np.int64)
+                            if n else np.empty(0, dtype=np.int64))
+                lens.append(np.full(n, w, dtype=np.int64))
+                col += w
+            src += rec.data
+            base += n * row
+        if events:
+            ev_t, ev_c, ev_o, ev_l = [], [], [], []
+            for cid, stamp, data in events:
+                try:
+                    head = _MSG.pack(0x05, 22 + len(data), cid, 0, stamp, stamp)
+                except (struct.error, TypeError) as exc:
+                    raise BagError(f"{self.path}: cannot write a message at stamp_ns={stamp!r} "
+                                   f"with data of type {type(data).__name__} (need an int in "
+                                   f"0..2**64-1 ns and bytes): {exc}") from None
+                src += head
+                src += data
+                ev_t.append(stamp)
+                ev_c.append(cid)
+                ev_o.append(base)
+                ev_l.append(31 + len(data))
+                base += 31 + len(data)
+            keys_t.append(np.array(ev_t, dtype=np.uint64))
+            keys_c.append(np.array(ev_c, dtype=np.uint64))
+            offs.append(np.array(ev_o, dtype=np.int64))
+            lens.append(np.array(ev_l, dtype=np.int64))
+        if not keys_t:
+            return
+        t = np.concatenate(keys_t).astype(np.uint64, copy=False)
+        c = np.concatenate(keys_c)
+        order = merged_order(t, c)
+        t, c = t[order], c[order]
+        o, ln = np.concatenate(offs)[order], np.concatenate(lens)[order]
+        mv = memoryview(src)
+        # contiguous runs of the source in the sorted order, copied slice by slice
+        cut = np.flatnonzero(o[1:] != o[:-1] + ln[:-1]) + 1
+        first = np.concatenate(([0], cut))
+        last = np.concatenate((cut, [len(o)])) - 1
+        buf = self._buf
+        off0 = len(buf)
+        buf += b"".join([mv[a:b] for a, b in zip(o[first].tolist(),
+                                                  (o[last] + ln[last]).tolist())])
+        mv.release()
+        dest = off0 + np.concatenate(([0], np.cumsum(ln[:-1])))
+        for cid in np.unique(c).tolist():
+            mask = c == cid
+            self._idx_t[cid].extend(t[mask].tolist())
+            self._idx_o[cid].extend(dest[mask].tolist())
         if len(buf) >= self._chunk_size:
             self._close_chunk()
 

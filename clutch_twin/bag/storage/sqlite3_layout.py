@@ -10,12 +10,14 @@ from __future__ import annotations
 import operator
 import sqlite3
 from pathlib import Path
+from typing import Sequence
 
 import numpy as np
 import yaml
 
 from clutch_twin.bag.errors import BagError
-from clutch_twin.bag.storage import METADATA_VERSION, ROS_DISTRO, Span, Stats, add_span
+from clutch_twin.bag.storage import (METADATA_VERSION, ROS_DISTRO, Span, Stats, add_span,
+                                     merged_order)
 
 
 
@@ -89,6 +91,36 @@ class Sqlite3Storage:
         self._conn.executemany(
             "INSERT INTO messages(topic_id, timestamp, data) VALUES (?, ?, ?)",
             [(cid, t, flat[i * size:(i + 1) * size]) for i, t in enumerate(stamps.tolist())])
+
+    def write_merged(self, blocks: Sequence[tuple[int, np.ndarray, np.ndarray]],
+                     events: Sequence[tuple[int, int, bytes]]) -> None:
+        """Insert blocks ``(cid, stamps, payloads)`` and single messages ``(cid, stamp, data)``
+        in log-time order (ties: channel id, then the order given), so row order is log-time
+        order as in the mcap storage."""
+        rows: list[tuple[int, int, bytes]] = []
+        for cid, stamps, payloads in blocks:
+            size = payloads.shape[1]
+            flat = payloads.tobytes()
+            rows.extend((cid, t, flat[i * size:(i + 1) * size])
+                        for i, t in enumerate(stamps.tolist()))
+        for cid, stamp, data in events:
+            self.write_check(stamp, data)
+            rows.append((cid, stamp, data))
+        if not rows:
+            return
+        order = merged_order(np.array([r[1] for r in rows], dtype=np.uint64),
+                             np.array([r[0] for r in rows], dtype=np.uint64))
+        self._insert()
+        self._conn.executemany("INSERT INTO messages(topic_id, timestamp, data) VALUES (?, ?, ?)",
+                               [rows[i] for i in order.tolist()])
+
+    def write_check(self, stamp_ns: object, data: object) -> None:
+        """Raise :class:`BagError` unless ``stamp_ns`` is an int in 0..2**63-1 and ``data`` bytes."""
+        if type(stamp_ns) is not int or not 0 <= stamp_ns < 1 << 63 \
+                or not isinstance(data, _BLOB_TYPES):
+            raise BagError(f"{self.path}: cannot write a message at stamp_ns={stamp_ns!r} with "
+                           f"data of type {type(data).__name__} (need an int in 0..2**63-1 ns "
+                           "and bytes)")
 
     def _insert(self) -> None:
         if self._rows:
