@@ -554,7 +554,10 @@ def launch(config: str | os.PathLike[str], program: str | os.PathLike[str] | Non
                 shutil.rmtree(override_dir, ignore_errors=True)
     for c in children:
         rc = c.proc.returncode
-        if c.stopped_by_us and rc not in (0, None, -signal.SIGINT):
+        if c.stopped_by_us and rc == -signal.SIGALRM:
+            # its rclpy teardown hung holding the GIL; its work was done (nodes/common.py)
+            _say(f"{c.name}: rclpy teardown hung, ended by its alarm (traceback in its log)")
+        elif c.stopped_by_us and rc not in (0, None, -signal.SIGINT):
             _say(f"{c.name} exited with code {rc} when stopped")
             code = code or 1
     if plan.record is not None:

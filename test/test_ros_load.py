@@ -1,12 +1,13 @@
 """The real-time DDS bench under a bounded CPU hog (issue 9, items 1 and 3b): honest overruns.
 
 What holds, measured on the 2-core development machine while other work ran on it
-(load average ~16): with busy-loop processes on every core, the real-time bench falls
-behind by tens of milliseconds to seconds; every device then integrates all the
-elapsed periods (nothing is skipped, physics never freezes), but with the inputs it
-held at the late tick, so the engagement differs from the in-process run far beyond
-peak torque 3 % / slip time 10 ms (lock-up 324 ms early per process with one hog; the
-composed process starved for 2-6 s and its watchdog tripped).  The bound that holds is
+(load average 7-23): with busy-loop processes on every core at equal priority, the
+real-time bench falls behind by tens of milliseconds to seconds; every device then
+integrates all the elapsed periods (nothing is skipped, physics never freezes), but with
+the inputs it held at the late tick, so the engagement differs from the in-process run
+far beyond peak torque 3 % / slip time 10 ms (8 runs: peak down to -89 %, lock-up up to
+624 ms early; a composed run tripped the over-speed interlock; figures and the bounds
+that do hold with a nice-19 hog: test_ros_wirings.py).  The bound that holds here is
 honesty: every overrun is counted per node, published on /diagnostics, recorded in the
 bag, and summed up by the launcher; the model time of every truth sample is a period
 that was integrated.  For results independent of CPU load use lockstep

@@ -1,5 +1,32 @@
-"""Two wirings, one physics (issue 4, items 7 and 9): the DDS bench against `clutch-twin run`,
-and the bench on simulated time."""
+"""Two wirings, one physics (issue 4, items 7 and 9; issue 9, item 3): the DDS bench in real
+time against `clutch-twin run` under a CPU hog, and the bench on simulated time.
+
+Real time under a bounded hog (two busy loops, one per core, for the run) -- what holds,
+measured on the 2-core development machine with engage.yaml on hmcvt.yaml, errors against
+the in-process run, while other engineers' work loaded it (load average 7-23):
+
+* hog at equal priority (test_ros_load.py, nice 0), 8 runs: peak torque down to -89 %,
+  lock-up up to 624 ms early, slip time up to 62 ms short; one composed run tripped the
+  over-speed interlock, one composed bag ends before the engagement (the plant's model time
+  3.1 s behind the program's end).  One such hog: lock-up up to 464 ms, slip 144 ms.  No
+  absolute bound holds there.
+* hog at nice 19 (background work the bench takes precedence over; what this test runs):
+  composed, 4 runs: peak within 0.62 %, lock-up errors 3.5, 0.2, 3.3 and 28 ms (the last
+  with max lags of 74-90 ms at load average ~12 of other work), slip time within 28 ms;
+  a fifth, while a second test ran two hogs at nice 0, tripped the over-speed interlock.
+  One process per device (the bench alone takes about 1.9 of the 2 cores,
+  bench_rates.py), 5 runs: peak within 0.48 %, lock-up errors 3.6, 7.0, 64, 99 and 159 ms
+  (64 and 159 while that second test ran; 99 ms under other work at load average ~12).
+* in every run of all of these (23) in which the engagement is in the bag, the lock-up and
+  the slip-time errors stayed below the SUM of the worst lags the four stepping devices
+  report in the bag's ``/diagnostics`` (a late device integrates its periods with inputs
+  that arrived up to that lag early).  No absolute timing bound held in both wirings.
+
+Asserted, with margin over those figures, in both wirings: peak torque within 3 %; lock-up
+and slip time within the four devices' summed max lag + 20 ms -- the bound the bag itself
+states (a bench that kept up, lags ~1 ms, must then be within ~25 ms).  Lockstep is exact under any load
+(test_ros_lockstep.py).
+"""
 from __future__ import annotations
 
 import json
@@ -45,10 +72,10 @@ def _logs(folder: Path) -> str:
 
 
 #: What real time holds against the in-process run under the background hog below, asserted
-#: with margin over the worst run measured (module docstring: the figures and how).
+#: with margin over the runs measured (module docstring: the figures and how).
 PEAK_BOUND = 0.03      # relative peak |torque| of k1
-LOCK_BOUND = 0.020     # s, lock-up delay after the valve edge
-SLIP_BOUND = 0.020     # s, slip time (compare's slip_duration)
+LAG_MARGIN = 0.020     # s, lock-up and slip-time errors <= the devices' summed max lag + this
+STEPPING = ("solenoid_valve", "drive_motor", "clutch_plant", "powder_brake")
 
 
 @pytest.mark.parametrize("composed", [True, False], ids=["composed", "process_per_device"])
@@ -75,14 +102,17 @@ def test_real_time_under_a_background_cpu_hog_stays_within_the_measured_bounds(
     assert code == (0 if metrics["passed"] else 1)
     k1 = {m["name"]: m for m in next(c for c in metrics["clutch"] if c["pack"] == "k1")["metrics"]}
     slip = float(k1["slip_duration"]["difference"])
-    plant = last_health(dds)["clutch_plant"]
-    assert plant["time"] == "real time" and "late_ticks" in plant     # the bag says how faithful
+    health = last_health(dds)
+    # the bag says how faithful it is: every stepping device's overruns and worst lag
+    lags = {n: float(health[n]["max_lag_ms"]) / 1e3 for n in STEPPING}
+    assert all(health[n]["time"] == "real time" for n in STEPPING)
     detail = (f"peak {peak_dds:.1f} vs {peak_ref:.1f} N m, lock-up {lock_dds:.4f} vs "
-              f"{lock_ref:.4f} s, slip time {slip * 1e3:+.1f} ms; clutch_plant late ticks "
-              f"{plant['late_ticks']}, max lag {plant['max_lag_ms']} ms")
+              f"{lock_ref:.4f} s, slip time {slip * 1e3:+.1f} ms; max lag "
+              + ", ".join(f"{n} {v * 1e3:.1f} ms" for n, v in lags.items()))
     assert abs(peak_dds / peak_ref - 1.0) <= PEAK_BOUND, detail
-    assert abs(lock_dds - lock_ref) <= LOCK_BOUND, detail
-    assert abs(slip) <= SLIP_BOUND, detail
+    bound = sum(lags.values()) + LAG_MARGIN
+    assert abs(lock_dds - lock_ref) <= bound, detail
+    assert abs(slip) <= bound, detail
     if composed:
         # ... and the replayer publishes it again (own process, this test's domain)
         done = subprocess.run([sys.executable, "-m", "clutch_twin.cli", "replay", str(dds), "--rate", "4",

@@ -408,6 +408,13 @@ class BenchNode(Node):
         """Node-specific ``/diagnostics`` values (subclasses add theirs)."""
         return {}
 
+    def sensor_channels(self) -> dict[str, Any]:
+        """The sensor channels (:class:`~clutch_twin.physics.sensors.Sensor`:
+        ``saturated``, ``saturation_count``) of a sensor node, by name; on ``/diagnostics``
+        as ``saturated`` (channels whose last reading was out of range; level WARN) and
+        ``count.saturated.<name>``."""
+        return {}
+
     def diagnostic_report(self) -> Report:
         """Level, message and values of this node's ``/diagnostics`` status."""
         sim = bool(self.get_parameter("use_sim_time").value)
@@ -443,6 +450,14 @@ class BenchNode(Node):
         extra = self.diagnostic_values()
         values.update(extra)
         counters |= {k for k in extra if k.startswith("count.")}
+        saturated = []
+        for name, channel in self.sensor_channels().items():
+            values[f"count.saturated.{name}"] = channel.saturation_count
+            counters.add(f"count.saturated.{name}")
+            if channel.saturated:
+                saturated.append(name)
+        if self.sensor_channels():
+            values["saturated"] = ",".join(saturated)
         if self.trip_reason is not None:
             level, message = "ERROR", f"tripped: {self.trip_reason}"
         elif self.estopped:
@@ -451,6 +466,8 @@ class BenchNode(Node):
             level, message = "WARN", f"overruns: {over.text()}"
         elif values["rejected"]:
             level, message = "WARN", f"{values['rejected']} message(s) rejected"
+        elif saturated:
+            level, message = "WARN", f"sensor saturated: {', '.join(saturated)}"
         else:
             level, message = "OK", "ok"
         return level, message, values, frozenset(counters)

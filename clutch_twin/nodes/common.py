@@ -485,6 +485,7 @@ def run_nodes(nodes_factory: Callable[[Context], Sequence[Node]],
                                         (name or _exe_name(argv), code))
                 guard.daemon = True
                 guard.start()
+                _arm_teardown_alarm()
             # reverse order, nodes that record (``destroy_last``) after all others, so the
             # bag gets everyone's closing messages (final /diagnostics)
             for node in sorted(reversed(nodes), key=lambda n: bool(getattr(n, "destroy_last",
@@ -493,11 +494,43 @@ def run_nodes(nodes_factory: Callable[[Context], Sequence[Node]],
             rclpy.try_shutdown()
             if guard is not None:
                 guard.cancel()
+                _disarm_teardown_alarm()
     return code
 
 
 #: s; longest a device process may spend destroying its nodes and shutting rclpy down
 TEARDOWN_TIMEOUT = 5.0
+
+
+#: s; a teardown that holds the GIL (the timer above cannot run) ends by SIGALRM after this
+TEARDOWN_ALARM = 7
+
+
+def _arm_teardown_alarm() -> None:
+    """Kernel-level fallback of the teardown guard (main thread only).
+
+    The guard timer needs the GIL; a teardown stuck inside the middleware while holding it
+    (SIGINT and SIGTERM then do nothing either: Python handlers need the GIL too) is dumped
+    by faulthandler's own thread after TEARDOWN_TIMEOUT and ended by the default action of
+    SIGALRM after TEARDOWN_ALARM: exit status -SIGALRM, which the launcher reports as a
+    hung teardown, not a failure.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return
+    import faulthandler
+
+    faulthandler.dump_traceback_later(TEARDOWN_TIMEOUT + 0.5, exit=False)
+    signal.signal(signal.SIGALRM, signal.SIG_DFL)
+    signal.alarm(TEARDOWN_ALARM)
+
+
+def _disarm_teardown_alarm() -> None:
+    if threading.current_thread() is not threading.main_thread():
+        return
+    import faulthandler
+
+    signal.alarm(0)
+    faulthandler.cancel_dump_traceback_later()
 
 
 def _teardown_stuck(name: str, code: int) -> None:

@@ -36,9 +36,36 @@ own handshake topic every 0.2 s; a participant answers ``ready <round>``
 once every topic it subscribes has a publisher it is matched with and it is
 matched with its producers' handshake topics; the clock starts (``/clock`` =
 ``t0``) after three consecutive rounds in which every participant was ready.
-An external controller joins by being listed in ``lockstep_nodes`` and
-speaking this protocol; otherwise it runs free on sim time (not a
-participant: the bench does not wait for it).
+An external controller joins by being listed in ``lockstep_nodes``
+(``clutch-twin launch --lockstep --no-controller --lockstep-join NAME``,
+``bench.launch.py lockstep_join:=NAME``) and speaking this protocol as node
+``NAME`` in the bench namespace; otherwise it runs free on sim time (not a
+participant: the bench does not wait for it).  Joining, step by step (a
+plain rclpy example without any clutch_twin import: ``test/lockstep_controller.py``):
+
+1. create the publisher of ``internal/lockstep/NAME`` and the command
+   publishers at start (the devices find their producers in the ROS graph
+   and subscribe their handshake topics when a join round comes);
+2. on ``join N`` from ``bench_clock`` answer ``ready N`` once every topic it
+   reads has its publishers matched and every command topic is matched by
+   its device (and by the recorder, if the bag is to hold the first period);
+3. on the first ``done t0`` from ``bench_clock`` report ``done t0`` (the
+   start; nothing runs);
+4. for every following period ``t``: when ``bench_clock`` announced ``t`` and
+   every producer of what it reads reported ``t`` (a controller reads the
+   sensors of the same period) with the messages its counts announce
+   received, run the control step, publish the commands, then report
+   ``done t`` with its own cumulative message count per published counted
+   topic (absolute names);
+5. publish ``controller/status`` (state ``done``) at the end; the launcher
+   ends the run on it.  A participant that stops reporting holds the bench.
+
+The devices take the commands of period ``t`` in period ``t + 1`` (they wait
+for the controller's report of ``t``), as the in-process runner applies
+the commands computed at ``t`` in the step to ``t + 1``: the truth is a
+function of the commands per period only, whatever the wiring or the CPU
+load (``test/test_ros_lockstep_external.py``: equal to ``clutch-twin run``
+of the program giving the same commands, to 1e-9 relative).
 """
 from __future__ import annotations
 

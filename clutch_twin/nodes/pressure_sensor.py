@@ -65,6 +65,10 @@ class PressureSensor(BenchNode):
                 self.published[k] += 1
         return on_truth
 
+    def sensor_channels(self) -> dict[str, Any]:
+        """The channels on ``/diagnostics`` (saturation)."""
+        return {s.name: s for s in self.sensors.values()}
+
 
 def create_node(**node_kwargs: Any) -> PressureSensor:
     """The ``pressure_sensor`` node (see :mod:`clutch_twin.nodes.table`)."""

@@ -157,6 +157,9 @@ class Recorder(Node):
         self._subs: dict[str, Any] = {}
         self._types: dict[str, str] = {}
         self._durability: dict[str, str] = {}
+        self._depth: dict[str, int] = {}
+        #: polls that found a subscription's queue full, per topic (possible drops)
+        self.queue_full: dict[str, int] = {}
         self._polled = _Polled()
         self._warned: set[str] = set()
         self.counts: dict[str, int] = {}
@@ -237,6 +240,7 @@ class Recorder(Node):
             self._subs[topic] = None
             return
         self._types[topic] = msgtype
+        self._depth[topic] = qos.depth
         self._durability[topic] = ("transient_local" if qos.durability
                                    == DurabilityPolicy.TRANSIENT_LOCAL else "volatile")
         self._subs[topic] = self.create_subscription(
@@ -256,13 +260,18 @@ class Recorder(Node):
                 continue
             msgtype = self._types[topic]
             handle = sub.handle
+            n = 0
             for _ in range(limit):
                 with handle:
                     got = handle.take_message(sub.msg_type, True)
                 if got is None:
                     break
                 self._record(topic, msgtype, got[0], got[1])
-                taken += 1
+                n += 1
+            if n >= self._depth.get(topic, limit + 1):
+                # the queue was full: older samples may have been replaced before this poll
+                self.queue_full[topic] = self.queue_full.get(topic, 0) + 1
+            taken += n
         return taken
 
     # -- writing -----------------------------------------------------------
@@ -339,9 +348,16 @@ class Recorder(Node):
     def _diagnostic_report(self) -> Report:
         values = {"output": self.output, "topics": len(self.counts),
                   "messages": sum(self.counts.values()), "bytes": self.bytes,
-                  "flushes": self.flushes, "open": self._bag is not None}
-        return "OK", "recording" if self._bag is not None else "closed", values, frozenset(
-            {"messages", "bytes", "flushes", "topics"})
+                  "flushes": self.flushes, "open": self._bag is not None,
+                  "queue_full": sum(self.queue_full.values())}
+        for topic, n in sorted(self.queue_full.items()):
+            values[f"queue_full.{topic}"] = n
+        level, message = "OK", "recording" if self._bag is not None else "closed"
+        if self.queue_full:
+            level = "WARN"
+            message += (f"; {values['queue_full']} poll(s) found a queue full (samples may "
+                        f"have been dropped): {', '.join(sorted(self.queue_full))}")
+        return level, message, values, frozenset({"messages", "bytes", "flushes", "topics"})
 
     def _warn_once(self, key: str, text: str) -> None:
         if key not in self._warned:

@@ -84,6 +84,10 @@ class TemperatureSensor(BenchNode):
                 self._pubs[k].publish(encode_temperature(stamp, sensor.read()))
                 self.published[k] += 1
 
+    def sensor_channels(self) -> dict[str, Any]:
+        """The channels on ``/diagnostics`` (saturation)."""
+        return {s.name: s for s in self.sensors.values()}
+
 
 def create_node(**node_kwargs: Any) -> TemperatureSensor:
     """The ``temperature_sensor`` node (see :mod:`clutch_twin.nodes.table`)."""

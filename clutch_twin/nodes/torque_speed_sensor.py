@@ -80,6 +80,10 @@ class TorqueSpeedSensor(BenchNode):
                 pub.publish(enc.encode(stamp, (), (speed.read(),), (torque.read(),)))
             self.published += 1
 
+    def sensor_channels(self) -> dict[str, Any]:
+        """The channels on ``/diagnostics`` (saturation)."""
+        return {ch.name: ch for speed, torque, *_ in self.shafts.values() for ch in (speed, torque)}
+
 
 def create_node(**node_kwargs: Any) -> TorqueSpeedSensor:
     """The ``torque_speed_sensor`` node (see :mod:`clutch_twin.nodes.table`)."""
