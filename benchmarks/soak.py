@@ -125,6 +125,11 @@ def main() -> int:
         growth = 100.0 * (rows[-1][0] / rows[0][0] - 1.0)
         print(f"RSS growth minute 1 -> {len(rows)}: {growth:+.2f} % (goal < 5 %)")
     data = read_topics(bag, TOPICS)
+    if args.lockstep and TOPICS[0] in data:
+        stamps = np.asarray(data[TOPICS[0]].t, dtype=float)
+        print(f"lockstep: {stamps.max() - stamps.min():.1f} s simulated in "
+              f"{time.monotonic() - t0:.0f} s of wall time "
+              f"({(stamps.max() - stamps.min()) / (time.monotonic() - t0) * 1e3:.0f} periods/s)")
     for topic in TOPICS:
         if topic not in data:
             print(f"{topic}: not recorded")

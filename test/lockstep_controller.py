@@ -11,7 +11,7 @@ its k-th period after the start (the first period it only reports: the
 bench's start).
 
     python test/lockstep_controller.py [--name ext_controller] [--period 0.001]
-        [--switch 0.05] [--end 0.30]
+        [--switch 0.05] [--end 0.30] [--wait-for recorder]
 
 Each period ``t_k`` it waits for ``bench_clock``'s ``done t_k`` and for the
 ``torque_speed_sensor``'s ``done t_k`` (it reads the shaft sensors of the
@@ -49,8 +49,10 @@ def _qos(depth: int, latched: bool = False) -> QoSProfile:
 
 
 class LockstepController:
-    def __init__(self, node, period: float, switch: float, end: float) -> None:
+    def __init__(self, node, period: float, switch: float, end: float,
+                 wait_for: list[str]) -> None:
         self.node = node
+        self.wait_for = set(wait_for)
         self.period_ns = round(period * 1e9)
         self.switch, self.end = switch, end
         self.clock_ns = 0              # bench_clock's last announced period
@@ -83,10 +85,17 @@ class LockstepController:
 
     # ------------------------------------------------------------ handshake
     def matched(self) -> bool:
-        """Ready to join: every input and handshake topic matched, and every command topic
-        taken by its device and the recorder (so the bag holds the first period)."""
-        return (all(s.get_publisher_count() >= 1 for s in self.subs)
-                and all(p.get_subscription_count() >= 2 for p in self.cmd_pubs.values()))
+        """Ready to join: every input and handshake topic matched, every command topic
+        subscribed by the ``wait_for`` nodes (the recorder: the bag holds the first period)
+        and matched with every subscription in the graph."""
+        if not all(s.get_publisher_count() >= 1 for s in self.subs):
+            return False
+        for topic, pub in self.cmd_pubs.items():
+            infos = self.node.get_subscriptions_info_by_topic(topic)
+            names = {i.node_name for i in infos if i.node_namespace == NS}
+            if not self.wait_for <= names or pub.get_subscription_count() < len(infos):
+                return False
+        return True
 
     def on_clock(self, msg: DiagnosticStatus) -> None:
         kind, _, number = msg.message.partition(" ")
@@ -157,10 +166,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--period", type=float, default=1e-3, help="device period [s]")
     ap.add_argument("--switch", type=float, default=0.05, help="valve k1 on at [s]")
     ap.add_argument("--end", type=float, default=0.30, help="program done at [s]")
+    ap.add_argument("--wait-for", action="append", default=None, metavar="NODE",
+                    help="join only once NODE subscribes the command topics (default: "
+                         "recorder; repeatable)")
     args = ap.parse_args(argv)
     rclpy.init()
     node = rclpy.create_node(args.name, namespace=NS)
-    LockstepController(node, args.period, args.switch, args.end)
+    LockstepController(node, args.period, args.switch, args.end,
+                       ["recorder"] if args.wait_for is None else args.wait_for)
     executor = SingleThreadedExecutor()
     executor.add_node(node)
     node.get_logger().info("waiting for bench_clock's join rounds")

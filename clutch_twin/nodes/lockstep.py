@@ -48,7 +48,8 @@ plain rclpy example without any clutch_twin import: ``test/lockstep_controller.p
    and subscribe their handshake topics when a join round comes);
 2. on ``join N`` from ``bench_clock`` answer ``ready N`` once every topic it
    reads has its publishers matched and every command topic is matched by
-   its device (and by the recorder, if the bag is to hold the first period);
+   its device and by the recorder (the launcher starts the recorder after the
+   devices and the clock: without this wait the bag may miss the first periods);
 3. on the first ``done t0`` from ``bench_clock`` report ``done t0`` (the
    start; nothing runs);
 4. for every following period ``t``: when ``bench_clock`` announced ``t`` and
