@@ -92,7 +92,7 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
                 storage: str = "mcap", *, executables: Sequence[str] | None = None,
                 overrides: Mapping[str, Mapping[str, Any]] | None = None,
                 force: bool = False, sim_time: float | None = None,
-                lockstep: bool = False) -> Plan:
+                lockstep: bool = False, lockstep_join: Sequence[str] = ()) -> Plan:
     """Check the inputs and work out the nodes, their stages and parameters.
 
     ``executables`` (default: every device, plus the controller unless
@@ -103,7 +103,9 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
     that factor and runs every other node with ``use_sim_time``.  ``lockstep``
     adds ``bench_clock`` too, runs every node on sim time and makes the devices
     and the controller the participants of the lockstep handshake
-    (:mod:`clutch_twin.nodes.lockstep`, parameter ``lockstep_nodes``).
+    (:mod:`clutch_twin.nodes.lockstep`, parameter ``lockstep_nodes``);
+    ``lockstep_join`` names further participants started by the user (an
+    external controller speaking the handshake), which the bench waits for.
     """
     from clutch_twin.config import ConfigError, load_params_file, pack_names
 
@@ -158,8 +160,15 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
         for exe in params:
             if exe != "bench_clock":
                 params[exe]["use_sim_time"] = True
+    if lockstep_join and not lockstep:
+        raise LaunchError("--lockstep-join needs --lockstep")
     if lockstep:
         participants = lockstep_participants(specs)
+        for name in lockstep_join:
+            if not name or "/" in name or name in participants:
+                raise LaunchError(f"--lockstep-join {name!r}: not a node name of its own "
+                                  f"(participants already: {', '.join(participants)})")
+            participants.append(name)
         for exe in params:
             if exe != "bench_clock":
                 params[exe]["use_sim_time"] = True
@@ -480,7 +489,8 @@ def launch(config: str | os.PathLike[str], program: str | os.PathLike[str] | Non
            overrides: Mapping[str, Mapping[str, Any]] | None = None, force: bool = False,
            startup_timeout: float = 60.0, stop_timeout: float = 10.0,
            log_dir: str | os.PathLike[str] | None = None, sim_time: float | None = None,
-           grace: float = ABORT_GRACE, lockstep: bool = False) -> int:
+           grace: float = ABORT_GRACE, lockstep: bool = False,
+           lockstep_join: Sequence[str] = ()) -> int:
     """Run the bench as ROS processes until it ends; returns the exit code (module doc).
 
     ``executables``, ``overrides`` and ``force``: see :func:`launch_plan`.
@@ -497,7 +507,8 @@ def launch(config: str | os.PathLike[str], program: str | os.PathLike[str] | Non
     if duration is not None and not duration > 0:
         raise LaunchError(f"--duration must be > 0 s, got {duration}")
     plan = launch_plan(config, program, record, controller, storage, executables=executables,
-                       overrides=overrides, force=force, sim_time=sim_time, lockstep=lockstep)
+                       overrides=overrides, force=force, sim_time=sim_time, lockstep=lockstep,
+                       lockstep_join=lockstep_join)
     env = child_env(extra_env)
     if not os.environ.get(DISCOVERY_RANGE_VAR):
         os.environ[DISCOVERY_RANGE_VAR] = env[DISCOVERY_RANGE_VAR]
@@ -544,7 +555,10 @@ def launch(config: str | os.PathLike[str], program: str | os.PathLike[str] | Non
                 shutil.rmtree(override_dir, ignore_errors=True)
     for c in children:
         rc = c.proc.returncode
-        if c.stopped_by_us and rc not in (0, None, -signal.SIGINT):
+        if c.stopped_by_us and rc == -signal.SIGALRM:
+            # its rclpy teardown hung holding the GIL; its work was done (nodes/common.py)
+            _say(f"{c.name}: rclpy teardown hung, ended by its alarm (traceback in its log)")
+        elif c.stopped_by_us and rc not in (0, None, -signal.SIGINT):
             _say(f"{c.name} exited with code {rc} when stopped")
             code = code or 1
     if plan.record is not None:
@@ -703,7 +717,8 @@ def _launch_command(args: argparse.Namespace) -> int:
                       duration=args.duration, composed=args.composed,
                       controller=not args.no_controller, storage=args.storage,
                       force=args.force, startup_timeout=args.startup_timeout,
-                      sim_time=args.sim_time, grace=args.grace, lockstep=args.lockstep)
+                      sim_time=args.sim_time, grace=args.grace, lockstep=args.lockstep,
+                      lockstep_join=args.lockstep_join or ())
     except LaunchError as exc:
         print(f"clutch-twin launch: error: {exc}", file=sys.stderr)
         return 2
@@ -736,6 +751,10 @@ def add_launch_parser(subparsers: Any) -> argparse.ArgumentParser:
                    help="lockstep time: bench_clock advances /clock one device period only when "
                         "every device and the controller have published theirs; deterministic, "
                         "independent of CPU load, as fast as the slowest node allows")
+    p.add_argument("--lockstep-join", action="append", metavar="NODE",
+                   help="with --lockstep: node NODE (in namespace /bench, started by you, e.g. "
+                        "an external controller) takes part in the handshake; the bench waits "
+                        "for it every period (repeatable; see clutch_twin.nodes.lockstep)")
     p.add_argument("--grace", type=float, default=ABORT_GRACE, metavar="S",
                    help="after an abort or e-stop keep the devices and the recorder running S "
                         f"seconds, so the bag shows the safe state (default {ABORT_GRACE:g})")

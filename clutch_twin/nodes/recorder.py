@@ -40,8 +40,9 @@ payload, untouched (``clutch_twin.bag.reader`` reads both).
 The bag is written into a temporary directory and flushed every
 ``flush_period`` (≤ 1 s); :meth:`Recorder.destroy_node`, which
 :func:`~clutch_twin.nodes.common.run_node` always calls (SIGINT, SIGTERM, end
-of spin), takes what is still queued and closes it: metadata.yaml written,
-directory renamed to ``output``.
+of spin), takes what is still queued and what still arrives (until nothing
+came for 0.3 s, at most 3 s: the devices' last messages, :meth:`Recorder.drain`)
+and closes it: metadata.yaml written, directory renamed to ``output``.
 """
 from __future__ import annotations
 
@@ -94,6 +95,12 @@ class RecorderParams:
                                     "that appear later", min=0.0, min_exclusive=True, max=10.0)
     poll_period: float = param(0.01, "s", "received messages are taken and written this often",
                                min=0.0, min_exclusive=True, max=0.5)
+
+
+#: s; at shutdown the recorder takes messages until none arrived for DRAIN_QUIET, at most
+#: DRAIN_LIMIT (:meth:`Recorder.drain`)
+DRAIN_QUIET = 0.3
+DRAIN_LIMIT = 3.0
 
 
 def default_output() -> str:
@@ -150,6 +157,9 @@ class Recorder(Node):
         self._subs: dict[str, Any] = {}
         self._types: dict[str, str] = {}
         self._durability: dict[str, str] = {}
+        self._depth: dict[str, int] = {}
+        #: polls that found a subscription's queue full, per topic (possible drops)
+        self.queue_full: dict[str, int] = {}
         self._polled = _Polled()
         self._warned: set[str] = set()
         self.counts: dict[str, int] = {}
@@ -230,6 +240,7 @@ class Recorder(Node):
             self._subs[topic] = None
             return
         self._types[topic] = msgtype
+        self._depth[topic] = qos.depth
         self._durability[topic] = ("transient_local" if qos.durability
                                    == DurabilityPolicy.TRANSIENT_LOCAL else "volatile")
         self._subs[topic] = self.create_subscription(
@@ -249,13 +260,18 @@ class Recorder(Node):
                 continue
             msgtype = self._types[topic]
             handle = sub.handle
+            n = 0
             for _ in range(limit):
                 with handle:
                     got = handle.take_message(sub.msg_type, True)
                 if got is None:
                     break
                 self._record(topic, msgtype, got[0], got[1])
-                taken += 1
+                n += 1
+            if n >= self._depth.get(topic, limit + 1):
+                # the queue was full: older samples may have been replaced before this poll
+                self.queue_full[topic] = self.queue_full.get(topic, 0) + 1
+            taken += n
         return taken
 
     # -- writing -----------------------------------------------------------
@@ -291,17 +307,37 @@ class Recorder(Node):
             self.flushes += 1
 
     def close(self) -> None:
-        """Finish the bag (metadata.yaml, rename to ``output``); idempotent."""
+        """Take what is still arriving (:meth:`drain`), finish the bag (metadata.yaml, rename
+        to ``output``); idempotent."""
         if self._bag is None:
             return
         try:
-            self.poll()
+            self.drain()
         finally:
             bag, self._bag = self._bag, None
             bag.close()
         total = sum(self.counts.values())
         log_late(self, f"recorded {total} message(s) on {len(self.counts)} topic(s) "
                        f"into {self.output}")
+
+    def drain(self, quiet: float = DRAIN_QUIET, limit: float = DRAIN_LIMIT) -> int:
+        """Take messages until none arrived for ``quiet`` [s] (at most ``limit`` [s]).
+
+        The launcher stops the recorder after the devices; what they published last may
+        still be on its way (a starved recorder process has not read its sockets yet).
+        """
+        taken = 0
+        start = time.monotonic()
+        calm = start + quiet
+        while True:
+            n = self.poll()
+            taken += n
+            now = time.monotonic()
+            if n:
+                calm = now + quiet
+            if now >= calm or now >= start + limit:
+                return taken
+            time.sleep(0.02)
 
     def destroy_node(self) -> None:
         try:
@@ -312,9 +348,16 @@ class Recorder(Node):
     def _diagnostic_report(self) -> Report:
         values = {"output": self.output, "topics": len(self.counts),
                   "messages": sum(self.counts.values()), "bytes": self.bytes,
-                  "flushes": self.flushes, "open": self._bag is not None}
-        return "OK", "recording" if self._bag is not None else "closed", values, frozenset(
-            {"messages", "bytes", "flushes", "topics"})
+                  "flushes": self.flushes, "open": self._bag is not None,
+                  "queue_full": sum(self.queue_full.values())}
+        for topic, n in sorted(self.queue_full.items()):
+            values[f"queue_full.{topic}"] = n
+        level, message = "OK", "recording" if self._bag is not None else "closed"
+        if self.queue_full:
+            level = "WARN"
+            message += (f"; {values['queue_full']} poll(s) found a queue full (samples may "
+                        f"have been dropped): {', '.join(sorted(self.queue_full))}")
+        return level, message, values, frozenset({"messages", "bytes", "flushes", "topics"})
 
     def _warn_once(self, key: str, text: str) -> None:
         if key not in self._warned:
