@@ -13,7 +13,9 @@ period and counts the overrun, wiring doc).  After each period it
 publishes ``truth/joint_states`` (sensor_msgs/JointState: ``motor``,
 one joint per network inertia, then one per clutch, velocity = slip,
 effort = friction torque, in the declared order) and, at 100 Hz, ``truth/temperature/<k>``
-(sensor_msgs/Temperature [°C]), stamped with the plant time.  At start it
+(sensor_msgs/Temperature [°C]), stamped with the plant time; a pack with a resolved
+plate stack also ``truth/plates/<k>`` (every period) and ``truth/temperature_field/<k>``
+(10 Hz, :mod:`clutch_twin.nodes.plate_truth`).  At start it
 publishes ``internal/bench_info`` once, latched (packs, ratios, device
 period).  Until the bench starts (the first command or a status running,
 wiring doc) the plant holds its initial state.  Interlocks: plate
@@ -41,6 +43,7 @@ from clutch_twin.bench.config_model import CommonParams, plant_config
 from clutch_twin.bench.network import check_bindings
 from clutch_twin.bench.safety import plant_interlock
 from clutch_twin.nodes.lockstep import LockstepParams
+from clutch_twin.nodes.plate_truth import PlateTruth
 from clutch_twin.config import ConfigError
 from clutch_twin.physics.drivetrain import Drivetrain, PlantParams
 from clutch_twin.physics.params import ParamError
@@ -82,6 +85,7 @@ class ClutchPlant(BenchNode):
         self._temp_pubs = [(k, self.create_publisher(Temperature, truth_temperature(k),
                                                      BENCH_QOS)) for k in self.packs]
         self._info_pub = self.create_publisher(DiagnosticStatus, BENCH_INFO, INFO_QOS)
+        self._plates = PlateTruth(self, self.plant.elements, self.period, BENCH_QOS)
         self.enable_trips()
         self._forces = JointStateDecoder()
         self._motor = JointField("motor", "effort")
@@ -165,6 +169,8 @@ class ClutchPlant(BenchNode):
                 temp = tr.temperature
                 for k, pub in self._temp_pubs:
                     pub.publish(encode_temperature(stamp, temp[k]))
+            if self._plates:
+                self._plates.publish(stamp, sched.index, self.bench_started)
             if not self.estopped:
                 reason = plant_interlock(params, tr)
                 if reason is not None:

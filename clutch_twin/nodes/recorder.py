@@ -3,6 +3,7 @@
 What it records (parameter ``topics``):
 
 * empty (default): every bench topic of :func:`clutch_twin.bag.topics.bench_topics`
+  (and the plate-stack topics of :func:`~clutch_twin.bag.topics.plate_topics`)
   for the packs of the params file (the common parameter ``packs``),
   subscribed at start with the type of the table, plus every other topic that
   appears later under the node's namespace (the graph is polled every
@@ -53,7 +54,7 @@ from rclpy.callback_groups import CallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from clutch_twin.bag.topics import bench_topics, check_packs
+from clutch_twin.bag.topics import bench_topics, check_packs, plate_topics
 from clutch_twin.bag.writer import BagError, BagWriter, TopicHandle
 from clutch_twin.nodes.common import (
     RECORDER_QOS, NodeParamError, declare_dataclass_parameters, log_late, message_class, qos,
@@ -129,6 +130,7 @@ class Recorder(Node):
         if p.packs:
             try:
                 specs = bench_topics(check_packs(p.packs))
+                specs += plate_topics(p.packs)  # plate-stack packs publish them (from the start)
             except ValueError as exc:
                 raise NodeParamError("packs", str(exc)) from None
             known = {self.resolve_topic_name(s.name): s.msgtype for s in specs}

@@ -105,7 +105,8 @@ NODES: tuple[NodeSpec, ...] = (
           "to the plant"),
     _spec("clutch_plant", "device",
           "driveline with the clutch packs (stick-slip, thermal): truth/joint_states and "
-          "truth/temperature/<k> out"),
+          "truth/temperature/<k> out (a plate-stack pack also truth/plates/<k> and "
+          "truth/temperature_field/<k>)"),
     _spec("powder_brake", "device",
           "magnetic powder brake (the load): brake/current_command in, brake torque to the "
           "plant"),

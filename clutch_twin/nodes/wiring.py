@@ -31,7 +31,9 @@ Per node (``in`` = subscribed, ``out`` = published):
   in: the three ``internal/*`` inputs above (latest value held), ``estop``.
   out: ``truth/joint_states`` (every period), ``truth/temperature/<k>``
   (sensor_msgs/Temperature [°C], 100 Hz), ``internal/bench_info`` (once,
-  latched).
+  latched); for a pack with a plate stack ``truth/plates/<k>`` (JointState,
+  every period) and ``truth/temperature_field/<k>`` (Image 32FC1, 10 Hz),
+  :mod:`clutch_twin.nodes.plate_truth`.
 * ``torque_speed_sensor``: in ``truth/joint_states``; out
   ``sensors/torque_speed/input`` and ``.../output`` at its ``rate``.
 * ``pressure_sensor``: in ``truth/pressure/<k>``; out ``sensors/pressure/<k>``
