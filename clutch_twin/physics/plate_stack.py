@@ -61,7 +61,11 @@ the energy balance.
 Integration: BDF2 (backward Euler for the first step and after any step-size
 change) with a Newton solve on the tridiagonal Jacobian; ``substeps`` per call
 (default 2 per 1 ms device period).  A step whose Newton iteration does not
-converge is halved (up to 6 times).  BDF2 is A-stable and damps the
+converge is halved (up to 6 times).  The Newton iterate whose update is below the
+tolerance is taken as the solution, so its force evaluation also gives the step's
+outputs (no extra evaluation); the tridiagonal system goes to LAPACK ``gtsv``, and the
+force evaluation skips the contact terms while no interface penetrates and the
+squeeze film while no friction gap is open.  BDF2 is A-stable and damps the
 sub-millisecond contact modes (k_lin ~ 4e7 N/m on 0.3 kg, with c_max = 2e4 N*s/m)
 instead of ringing with them; ``test_plate_stack`` shows the step-size
 convergence of separation time and peak speed.
@@ -70,9 +74,10 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from types import SimpleNamespace
 
 import numpy as np
-from scipy.linalg import solve_banded
+from scipy.linalg.lapack import dgtsv as _gtsv
 
 from clutch_twin.physics.params import ParamError, check_bounds, param
 
@@ -237,6 +242,7 @@ class PlateStack:
         self._k_body = np.zeros(n)
         self._k_body[1:] = p.plate_stiffness
         self._r_spline = np.where(steel, p.steel_spline_radius, p.friction_spline_radius)
+        self._spline_k = p.spline_friction / self._r_spline
         # rest gaps of the N+2 interfaces
         g0 = np.full(n + 1, p.nominal_gap)
         g0[0] = 0.0
@@ -250,6 +256,21 @@ class PlateStack:
         self._sq = 1.5 * math.pi * p.squeeze_factor * p.squeeze_geometry
         self._f_cav = p.cavitation_pressure * self._area
         self._drag_geo = p.drag_geometry
+        e = float(p.contact_exponent)
+        self._c = SimpleNamespace(   # constants of the force evaluation
+            k=float(p.contact_stiffness), e1=e - 1.0, ke=float(p.contact_stiffness) * e,
+            cmax=float(p.contact_damping), inv_dmax=1.0 / p.contact_penetration,
+            film=slice(2, n), min_film=float(p.min_film), inv_min_film=1.0 / p.min_film,
+            f_cav=self._f_cav, inv_f_cav=1.0 / self._f_cav, lift=p.lift_coefficient * self._area,
+            inv_vs=1.0 / p.spline_velocity, area_p=float(p.piston_area),
+            spring=float(p.spring_stiffness), preload=float(p.spring_preload))
+        self._zeros = np.zeros(n + 1)
+        self._zeros_f = np.zeros(self.z)
+        self._xe = np.zeros(n + 2)
+        self._ve = np.zeros(n + 2)
+        self._names: list[str] | None = None
+        self._ev: tuple | None = None       # force evaluation at the accepted state
+        self._joint_values: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         self.x = np.zeros(n)
         self.v = np.zeros(n)
         # start at rest: the piston pressed onto its stop by the spring preload
@@ -283,99 +304,106 @@ class PlateStack:
         self._eta = float(value)
 
     def _gaps(self, x: np.ndarray, v: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        xe = np.concatenate(([0.0], x, [0.0]))
-        ve = np.concatenate(([0.0], v, [0.0]))
-        return self._g0 + xe[1:] - xe[:-1], ve[1:] - ve[:-1]
+        xe, ve = self._xe, self._ve
+        xe[1:-1] = x
+        ve[1:-1] = v
+        return self._g0 + (xe[1:] - xe[:-1]), ve[1:] - ve[:-1]
 
-    def _interface(self, g: np.ndarray, gd: np.ndarray, parts: bool = False):
-        """Interface forces ``f`` and ``df/dg``, ``df/dg'`` (all N+2)."""
-        p = self.params
-        d = -g
-        pen = d > 0.0
-        dpos = np.where(pen, d, 0.0)
-        kd = p.contact_stiffness * dpos ** p.contact_exponent
-        dkd = np.where(pen, p.contact_stiffness * p.contact_exponent
-                       * dpos ** (p.contact_exponent - 1.0), 0.0)
-        s_c, ds_c = _step3(dpos, p.contact_penetration)
-        cd = p.contact_damping * s_c
-        fc = kd - cd * gd                       # d' = -g'
-        on = pen & (fc > 0.0)
-        f_contact = np.where(on, fc, 0.0)
-        a = np.where(on, -dkd + p.contact_damping * ds_c * gd, 0.0)     # d/dg
-        b = np.where(on, -cd, 0.0)                                       # d/dg'
-        # film
-        fm = self._film
-        s, ds = _step3(np.where(fm, g, 0.0), p.min_film)
-        s = np.where(fm, s, 0.0)
-        ds = np.where(fm, ds, 0.0)
-        h = np.maximum(g, p.min_film)
-        dh = (g > p.min_film).astype(float)
-        eta = self._eta
-        kq = self._sq * eta / h ** 3
-        dkq = -3.0 * kq / h * dh
-        opening = gd > 0.0
-        if self._f_cav > 0.0:
-            arg = np.where(opening, kq * gd / self._f_cav, 0.0)
-            th = np.tanh(arg)
+    def _interface(self, g: np.ndarray, gd: np.ndarray):
+        """Interface forces (all N+2) and their parts: ``(f, df/dg, df/dg', f_contact,
+        f_film, s, h)``; ``f_film``, ``s`` (film ramp) and ``h`` (film thickness) on the
+        friction interfaces only.  Written for few numpy calls (the stack is small)."""
+        c = self._c
+        # contact, ADAMS IMPACT (every interface); zero where not penetrating
+        dpos = np.maximum(-g, 0.0)
+        if dpos.any():
+            dpe = dpos ** c.e1
+            u = np.minimum(dpos * c.inv_dmax, 1.0)
+            s_c = u * u * (3.0 - 2.0 * u)
+            ds_c = (6.0 * c.inv_dmax) * (u * (1.0 - u))
+            cd = c.cmax * s_c
+            fc = c.k * dpe * dpos - cd * gd               # d' = -g'
+            on = fc > 0.0
+            f_contact = np.where(on, fc, 0.0)
+            a = np.where(on, c.cmax * ds_c * gd - c.ke * dpe, 0.0)     # d/dg
+            b = np.where(on, -cd, 0.0)                                  # d/dg'
+            s_cf = s_c[c.film]
+            ds_cf = ds_c[c.film]
+        else:
+            f_contact = a = b = self._zeros
+            s_cf = ds_cf = 0.0
+        # film on the friction interfaces
+        fm = c.film
+        gf, gdf = g[fm], gd[fm]
+        h = np.maximum(gf, c.min_film)
+        inv_h = 1.0 / h
+        dh = gf > c.min_film
+        fl = (c.lift * self._eta * self._dv) * inv_h         # lift, full while open,
+        sl = 1.0 - s_cf                                      # fading over d_max of penetration
+        dfl = np.where(dh, -fl * inv_h, 0.0)
+        f_film = sl * fl
+        da = ds_cf * fl + sl * dfl                           # d(sl)/dg = +ds_c
+        f = f_contact.copy()
+        a = a.copy()
+        if (gf > 0.0).any():
+            # squeeze (ramped in over 0..min_film), suction capped by cavitation
+            uf = np.minimum(np.maximum(gf * c.inv_min_film, 0.0), 1.0)
+            s = uf * uf * (3.0 - 2.0 * uf)
+            ds = (6.0 * c.inv_min_film) * (uf * (1.0 - uf))
+            kq = (self._sq * self._eta) * (inv_h * inv_h * inv_h)
+            dkq = np.where(dh, -3.0 * kq * inv_h, 0.0)
+            opening = gdf > 0.0
+            th = np.tanh(np.where(opening, kq * gdf * c.inv_f_cav, 0.0))
             sech2 = 1.0 - th * th
-            fsq = np.where(opening, -self._f_cav * th, -kq * gd)
-            dfsq_dgd = np.where(opening, -kq * sech2, -kq)
-            dfsq_dg = np.where(opening, -sech2 * dkq * gd, -dkq * gd)
-        # lift: full on an open gap, fading out over the first d_max of penetration
-        sp, dsp = _step3(np.where(fm, -g, 0.0), p.contact_penetration)
-        sl = np.where(fm, 1.0 - sp, 0.0)
-        dsl = np.where(fm, dsp, 0.0)                 # d(sl)/dg = +dsp
-        lift0 = p.lift_coefficient * eta * self._dv * self._area
-        fl = lift0 / h
-        dfl = -fl / h * dh
-        f_film = s * fsq + sl * fl
-        f = f_contact + f_film
-        a = a + ds * fsq + s * dfsq_dg + dsl * fl + sl * dfl
-        b = b + s * dfsq_dgd
-        if parts:
-            return f_contact, f_film, s, h
-        return f, a, b
+            fsq = np.where(opening, -c.f_cav * th, -kq * gdf)
+            f_film = f_film + s * fsq
+            da = da + ds * fsq - s * sech2 * dkq * gdf
+            b = b.copy()
+            b[fm] -= s * kq * sech2
+        else:
+            s = self._zeros_f                                # no open gap: no squeeze film
+        f[fm] += f_film
+        a[fm] += da
+        return f, a, b, f_contact, f_film, s, h
 
     def _body_forces(self, x: np.ndarray, v: np.ndarray):
         """Net force on each body and the diagonal/off-diagonal Jacobian terms."""
         g, gd = self._gaps(x, v)
-        f, a, b = self._interface(g, gd)
-        force = f[:-1] - f[1:]
-        force -= self._k_body * x + self._c_body * v
-        force[0] += self.pressure * self.params.piston_area \
-            - self.params.spring_stiffness * (self.params.spring_preload + x[0])
-        vs = self.params.spline_velocity
-        th = np.tanh(v / vs)
-        force -= self._spline_cap * th
+        f, a, b, fc, ff, s, h = self._interface(g, gd)
+        c = self._c
+        th = np.tanh(v * c.inv_vs)
+        force = f[:-1] - f[1:] - self._k_body * x - self._c_body * v - self._spline_cap * th
+        force[0] += self.pressure * c.area_p - c.spring * (c.preload + x[0])
         # Jacobian of force wrt x (kx) and v (kv): tridiagonal, symmetric off-diagonals
         kx_d = a[:-1] + a[1:] - self._k_body
-        kx_d[0] -= self.params.spring_stiffness
-        kx_o = -a[1:-1]
-        kv_d = b[:-1] + b[1:] - self._c_body - self._spline_cap * (1.0 - th * th) / vs
-        kv_o = -b[1:-1]
-        return force, kx_d, kx_o, kv_d, kv_o
+        kx_d[0] -= c.spring
+        kv_d = b[:-1] + b[1:] - self._c_body - self._spline_cap * (1.0 - th * th) * c.inv_vs
+        return force, kx_d, -a[1:-1], kv_d, -b[1:-1], (force, g, gd, fc, ff, s, h)
 
     # ------------------------------------------------------------------ integration
     def _solve(self, h: float, ax: np.ndarray, av: np.ndarray, beta: float,
-               v_guess: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
-        """Solve ``x = ax + beta*h*v``, ``M*(v - av) = beta*h*F(x, v)`` by Newton."""
+               v_guess: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple] | None:
+        """Solve ``x = ax + beta*h*v``, ``M*(v - av) = beta*h*F(x, v)`` by Newton.
+
+        Converged at the iterate whose Newton update is below ``1e-9 + 1e-7*max|v|``
+        [m/s]: that iterate (the point the forces were evaluated at, so the outputs
+        come with it, no further evaluation) is the solution.  The tridiagonal system
+        is solved by LAPACK ``gtsv``.  Returns ``(x, v, evaluation)`` or None."""
         m = self.mass
         bh = beta * h
+        mbh = m / bh
         v = v_guess.copy()
-        n = self.n_bodies
-        ab = np.zeros((3, n))
         for _ in range(12):
             x = ax + bh * v
-            force, kx_d, kx_o, kv_d, kv_o = self._body_forces(x, v)
-            r = m * (v - av) / bh - force
-            ab[1] = m / bh - bh * kx_d - kv_d
+            force, kx_d, kx_o, kv_d, kv_o, ev = self._body_forces(x, v)
             off = -bh * kx_o - kv_o
-            ab[0, 1:] = off
-            ab[2, :-1] = off
-            dv = solve_banded((1, 1), ab, -r, overwrite_ab=False, check_finite=False)
+            _, _, _, dv, info = _gtsv(off, mbh - bh * kx_d - kv_d, off.copy(),
+                                      force - mbh * (v - av), overwrite_b=True)
+            if info != 0:
+                return None
+            if np.abs(dv).max() <= 1e-9 + 1e-7 * np.abs(v).max():
+                return x, v, ev
             v = v + dv
-            if np.max(np.abs(dv)) <= 1e-9 + 1e-7 * np.max(np.abs(v)):
-                return ax + bh * v, v
         return None
 
     def _advance(self, h: float, depth: int = 0) -> None:
@@ -401,7 +429,7 @@ class PlateStack:
             self._hist = None
             return
         self._hist = (x0, v0, h)
-        self.x, self.v = out
+        self.x, self.v, self._ev = out
         self.time += h
 
     def step(self, dt: float, pressure: float, dw: float, mu: float) -> float:
@@ -434,8 +462,10 @@ class PlateStack:
             self._update_outputs(dw, mu)
             self.contact_work += abs(self.contact_torque * dw) * h
             self.drag_work += abs(self.drag_torque * dw) * h
-            cap = self.params.spline_friction * np.abs(self._plate_torque) / self._r_spline
-            self._spline_cap = np.concatenate(([0.0], cap))
+            cap = np.empty(self.n_bodies)
+            cap[0] = 0.0
+            np.multiply(np.abs(self._plate_torque), self._spline_k, out=cap[1:])
+            self._spline_cap = cap
         self.time = t_start + dt
         self._quiet = (float(np.max(np.abs(self.v))) < self.QUIET_SPEED
                        and float(np.max(np.abs(self.net_force))) < self.QUIET_FORCE)
@@ -452,28 +482,26 @@ class PlateStack:
         return abs(mu - mu0) * float(np.max(self.contact_force, initial=0.0)) * self._r_m <= 1e-6
 
     def _update_outputs(self, dw: float, mu: float) -> None:
-        g, gd = self._gaps(self.x, self.v)
-        fc, ff, s, h = self._interface(g, gd, parts=True)
-        f_all = fc + ff
-        self.net_force = f_all[:-1] - f_all[1:] - self._k_body * self.x - self._c_body * self.v
-        self.net_force[0] += self.pressure * self.params.piston_area \
-            - self.params.spring_stiffness * (self.params.spring_preload + self.x[0])
-        self.net_force -= self._spline_cap * np.tanh(self.v / self.params.spline_velocity)
+        ev, self._ev = self._ev, None
+        if ev is None:
+            ev = self._body_forces(self.x, self.v)[5]
+        self.net_force, g, gd, fc, ff, s, h = ev
         sl = slice(2, self.n_bodies)
         self.gap = g[sl].copy()
         self.gap_rate = gd[sl].copy()
         self.contact_force = fc[sl].copy()
-        self.film_force = ff[sl].copy()
+        self.film_force = ff
         sign = 1.0 if dw > 0.0 else (-1.0 if dw < 0.0 else 0.0)
         self.interface_torque = mu * self.contact_force * self._r_m * sign
-        coef_k = s[sl] * self._drag_geo * self._eta / h[sl]
+        coef_k = s * self._drag_geo * self._eta / h
         self._drag_coef = float(coef_k.sum())
-        self._h_min_now = float(h[sl].min())
+        self._h_min_now = float(h.min())
+        self._joint_values = None
         self.drag_torque_k = coef_k * dw
         self.contact_torque = float(self.interface_torque.sum())
         self.drag_torque = float(self.drag_torque_k.sum())
         self.torque = self.contact_torque + self.drag_torque
-        self.clamp_force = float(self.contact_force.mean())
+        self.clamp_force = float(self.contact_force.sum()) / self.z
         # torque through each plate's spline: both neighbouring interfaces
         t_if = self.interface_torque + self.drag_torque_k
         tp = np.zeros(self.n_plates)
@@ -489,6 +517,8 @@ class PlateStack:
 
     def joint_names(self) -> list[str]:
         """Names of the ``truth/plates/<k>`` joints: bodies, gaps, contacts."""
+        if self._names is not None:
+            return list(self._names)
         names = ["piston"]
         si = fi = 0
         for steel in self.is_steel:
@@ -500,7 +530,8 @@ class PlateStack:
                 names.append(f"friction_{fi}")
         names += [f"gap_{k + 1}" for k in range(self.z)]
         names += [f"contact_{k + 1}" for k in range(self.z)]
-        return names
+        self._names = names
+        return list(names)
 
     def joint_values(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(position, velocity, effort)`` of :meth:`joint_names` for ``truth/plates/<k>``.
@@ -509,7 +540,10 @@ class PlateStack:
         gaps: gap [m], gap rate [m/s], film force [N]; contacts: penetration
         [m], penetration rate [m/s], contact force [N].
         """
-        pos = np.concatenate((self.x, self.gap, np.maximum(-self.gap, 0.0)))
-        vel = np.concatenate((self.v, self.gap_rate, -self.gap_rate))
-        eff = np.concatenate((self.net_force, self.film_force, self.contact_force))
-        return pos, vel, eff
+        if self._joint_values is None:       # unchanged while the stack is not integrated
+            pos = np.concatenate((self.x, self.gap, np.maximum(-self.gap, 0.0)))
+            vel = np.concatenate((self.v, self.gap_rate, -self.gap_rate))
+            eff = np.concatenate((self.net_force, self.film_force, self.contact_force))
+            self._joint_values = (pos, vel, eff)
+        pos, vel, eff = self._joint_values
+        return pos.copy(), vel.copy(), eff.copy()
