@@ -11,6 +11,11 @@ nominal rate, p50/p99 of the period error (from header stamps), samples missing
 device holds >= 250 Hz on them.
 
 Run: .venv/bin/python benchmarks/bench_rates.py [--duration 30] [--mode composed|processes|both]
+
+Separation bench (issue 10: the DDS clutch_plant holds 1 kHz with the plate stack in composed
+mode, ``truth/plates/k1`` at 1 kHz and ``truth/temperature_field/k1`` at 10 Hz included):
+``--config config/separation_bench.yaml --program config/programs/separation.yaml --mode composed``.
+The plant's share of a core and its overrun report (from the launcher's summary) are printed.
 """
 from __future__ import annotations
 
@@ -30,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from clutch_twin.bag.reader import read_topics  # noqa: E402
-from clutch_twin.bag.topics import bench_topics, full_name  # noqa: E402
+from clutch_twin.bag.topics import bench_topics, full_name, plate_topics  # noqa: E402
 
 CLK = os.sysconf("SC_CLK_TCK")
 
@@ -75,7 +80,8 @@ def _node_processes(root_pid: int) -> dict[int, str]:
 def analyse(bag: Path, packs: list[str]) -> list[tuple]:
     """(topic, count, rate, nominal, p50 err, p99 err, missing) per periodic topic."""
     specs = [s for s in bench_topics(packs) if s.rate_hz and s.direction in ("sensor", "truth")]
-    data = read_topics(bag, [full_name(s.name) for s in specs])
+    data = read_topics(bag, None)
+    specs += [s for s in plate_topics(packs) if full_name(s.name) in data]
     rows = []
     for s in specs:
         td = data.get(full_name(s.name))
@@ -105,7 +111,8 @@ def long_program(program: Path, duration: float, folder: Path) -> Path:
     return out
 
 
-def run_mode(mode: str, duration: float, program: Path) -> None:
+def run_mode(mode: str, duration: float, program: Path, config: Path = ROOT / "config" / "hmcvt.yaml",
+             packs: list[str] | None = None) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "bag"
         program = long_program(program, duration, Path(tmp))
@@ -113,7 +120,7 @@ def run_mode(mode: str, duration: float, program: Path) -> None:
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         env["ROS_DOMAIN_ID"] = str(random.randint(120, 200))
         cmd = [sys.executable, "-m", "clutch_twin.cli", "launch", "--config",
-               str(ROOT / "config" / "hmcvt.yaml"), "--program", str(program), "--record", str(bag),
+               str(config), "--program", str(program), "--record", str(bag),
                "--duration", str(duration + 5.0)]
         if mode == "composed":
             cmd.append("--composed")
@@ -140,9 +147,12 @@ def run_mode(mode: str, duration: float, program: Path) -> None:
               "in the header stamps (the model's period grid)")
         print(f"{'topic':<30}{'msgs':>8}{'rate Hz':>10}{'nominal':>9}{'p50 err ms':>12}{'p99 err ms':>12}"
               f"{'missing':>9}")
-        for name, n, rate, nominal, p50, p99, missing in analyse(bag, ["k1", "k2"]):
+        for name, n, rate, nominal, p50, p99, missing in analyse(bag, packs or ["k1", "k2"]):
             print(f"{name:<30}{n:>8}{rate:>10.1f}{nominal:>9.0f}{p50 * 1e3:>12.3f}{p99 * 1e3:>12.3f}"
                   f"{missing:>9}")
+        for line in output.splitlines():
+            if line.startswith("clutch-twin launch: overruns") or "program" in line and "aborted" in line:
+                print(line[:400])
         print("CPU per process (share of one core over the run, from /proc):")
         for pid, (label, c1) in sorted(cpu_last.items(), key=lambda kv: kv[1][0]):
             c0 = cpu_first[pid][1]
@@ -154,12 +164,18 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=30.0)
     parser.add_argument("--mode", choices=("composed", "processes", "both"), default="both")
     parser.add_argument("--program", default=str(ROOT / "config" / "programs" / "hm1_to_hm2.yaml"))
+    parser.add_argument("--config", default=str(ROOT / "config" / "hmcvt.yaml"),
+                        help="bench params file (default config/hmcvt.yaml)")
     args = parser.parse_args()
+    from clutch_twin.bench.config_model import load_bench_config
+    packs = list(load_bench_config(Path(args.config), []).packs)
     print(f"machine: {platform.node()} {platform.machine()}, {os.cpu_count()} cores, "
-          f"python {platform.python_version()}")
+          f"python {platform.python_version()}, load average "
+          f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}; bench {args.config}")
     modes = ("composed", "processes") if args.mode == "both" else (args.mode,)
     for mode in modes:
-        run_mode(mode, args.duration, Path(args.program))
+        run_mode(mode, args.duration, Path(args.program), Path(args.config), packs)
+        print(f"load average after the run: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
 
 
 if __name__ == "__main__":

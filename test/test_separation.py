@@ -124,7 +124,9 @@ def test_larger_speed_difference_oscillates_more_and_heats_more(study):
     assert fast.temperature_rise > slow.temperature_rise
 
 
-def test_separation_torque_rises_falls_to_zero_and_oscillates(study):
+def test_separation_torque_rises_falls_to_zero_and_rebounds(study):
+    """The study's "rises, falls to zero and oscillates": the twin rises, falls and rebounds
+    (film drag of the narrow gaps); a sustained oscillation is not there (README)."""
     run, res, ev = study["dw_720"]
     t, tq = run.t, run.torque
     ip = int(np.argmax(tq))
@@ -225,7 +227,24 @@ def test_torque_metrics_recover_a_known_oscillation():
 def test_torque_without_oscillation_has_no_frequency():
     t = np.arange(0, 1.0, 1e-3)
     tq = np.where(t < 0.3, 100.0, 100.0 * np.exp(-(t - 0.3) / 0.02))
-    assert math.isnan(sep.torque_metrics(t, tq).oscillation_frequency)
+    m = sep.torque_metrics(t, tq)
+    assert math.isnan(m.oscillation_frequency)
+    assert m.oscillation == "no oscillation detected" and m.maxima < 2
+
+
+def test_torque_oscillation_is_reported_as_detected_with_its_maxima():
+    t, tq = _synthetic_torque(40.0, 2.0)
+    m = sep.torque_metrics(t, tq)
+    assert m.oscillation == "detected"
+    assert m.maxima == pytest.approx(0.2 * 40.0, abs=1.0)      # 40 Hz over the 0.2 s window
+
+
+@pytest.mark.parametrize("case", ["dw_180", "dw_720", "zeta_0.729"])
+def test_study_runs_report_the_oscillation_status_with_the_frequency(study, case):
+    _, res, _ = study[case]
+    assert res.oscillation in ("detected", "no oscillation detected")
+    assert (res.oscillation == "detected") == math.isfinite(res.oscillation_frequency)
+    assert (res.oscillation_maxima >= 2) == math.isfinite(res.oscillation_frequency)
 
 
 def test_separation_events_follow_the_documented_definitions():

@@ -79,6 +79,20 @@ def test_analyze_separation_on_an_in_process_bag(bench_bag: Path, tmp_path: Path
     assert res["temperature_rise"] > 0.5 and res["temperature_spread"] > 0.0
     for png in ("separation_torque.png", "separation_h0.png", "separation_temperature_field.png"):
         assert (plots / png).stat().st_size > 1000
+    # a frequency that does not exist is null in the JSON, and the report says so
+    assert (res["oscillation_frequency"] is None) == (res["oscillation"] == "no oscillation detected")
+
+
+def test_analyze_separation_text_report_names_a_missing_oscillation(bench_bag: Path, capsys):
+    assert main(["analyze", "separation", str(bench_bag), "--json"]) == 0
+    res = json.loads(capsys.readouterr().out)
+    assert main(["analyze", "separation", str(bench_bag)]) == 0
+    lines = {ln.split()[0]: ln for ln in capsys.readouterr().out.splitlines() if ln.strip()}
+    freq = lines["oscillation_frequency"]
+    if res["oscillation_frequency"] is None:
+        assert "no oscillation detected" in freq and "nan" not in freq
+    else:
+        assert float(freq.split()[1]) == pytest.approx(res["oscillation_frequency"], rel=1e-5)
 
 
 def test_analyze_separation_without_plate_topics_exits_2(tmp_path: Path, capsys):

@@ -24,7 +24,10 @@ Definitions (PHYSICS 2.10; every function works on arrays, times in s):
   ``|T|`` after its first fall below 10 % of the peak: amplitude = half the
   peak-to-peak of the residual of a straight-line fit, frequency = (number of
   torque maxima - 1) / time from the first to the last (maxima with a
-  prominence of at least 2 % of the window's range; NaN with fewer than two);
+  prominence of at least 2 % of the window's range); with fewer than two maxima the
+  frequency is NaN and the report says ``no oscillation detected`` (``oscillation``:
+  ``"detected"`` or ``"no oscillation detected"``, ``oscillation_maxima`` = the count;
+  the amplitude is then that of the single rebound or decay in the window, as measured);
 * **mean contact stress before release**: the mean over friction interfaces
   and over the ``window`` (default 0.1 s) before the last full-contact sample,
   of contact force / face area [Pa];
@@ -53,6 +56,7 @@ NAME = "separation"
 HELP = "plate separation: separation time, speed, gap recovery h0, torque, plate temperature"
 
 PHASES = ("-", "A0", "A1", "B0", "B1")
+NO_OSCILLATION = "no oscillation detected"
 
 
 class SeparationError(ValueError):
@@ -136,6 +140,12 @@ class TorqueMetrics:
     oscillation_amplitude: float
     oscillation_frequency: float
     t_fall: float
+    maxima: int = 0
+
+    @property
+    def oscillation(self) -> str:
+        """``"detected"`` (two or more torque maxima in the window) or ``"no oscillation detected"``."""
+        return "detected" if math.isfinite(self.oscillation_frequency) else NO_OSCILLATION
 
 
 def torque_metrics(t: np.ndarray, torque: np.ndarray, window: float = 0.2) -> TorqueMetrics:
@@ -163,7 +173,7 @@ def torque_metrics(t: np.ndarray, torque: np.ndarray, window: float = 0.2) -> To
     freq = math.nan
     if len(peaks) >= 2:
         freq = (len(peaks) - 1) / float(tw[peaks[-1]] - tw[peaks[0]])
-    return TorqueMetrics(peak, float(t[ip]), amp, freq, float(t[i0]))
+    return TorqueMetrics(peak, float(t[ip]), amp, freq, float(t[i0]), int(len(peaks)))
 
 
 def mean_contact_stress(t: np.ndarray, contact_force: np.ndarray, face_area: float,
@@ -205,6 +215,8 @@ class SeparationResult:
     temperature_spread: float
     h0_final_min: float
     h0_final_max: float
+    oscillation: str = NO_OSCILLATION
+    oscillation_maxima: int = 0
 
 
 def analyse(t: np.ndarray, x: np.ndarray, v: np.ndarray, gap: np.ndarray,
@@ -223,7 +235,8 @@ def analyse(t: np.ndarray, x: np.ndarray, v: np.ndarray, gap: np.ndarray,
     h0 = gap_recovery(np.asarray(gap)[-1], nominal_gap)
     return SeparationResult(ev.t_open, ev.t_end, ev.separation_time, vmax * 1e3, tm.peak,
                             tm.t_peak, tm.oscillation_amplitude, tm.oscillation_frequency,
-                            sigma, rise, spread, float(h0.min()), float(h0.max())), ev
+                            sigma, rise, spread, float(h0.min()), float(h0.max()),
+                            tm.oscillation, tm.maxima), ev
 
 
 # ---------------------------------------------------------------------------- bag + CLI
@@ -293,10 +306,18 @@ def run(args: argparse.Namespace) -> int:
         print(f"clutch-twin analyze separation: {exc}", file=sys.stderr)
         return 2
     if args.json:
-        print(json.dumps(asdict(res), indent=2))
+        # valid JSON: a figure that does not exist (NaN) is null, ``oscillation`` says why
+        print(json.dumps({k: (None if isinstance(v, float) and not math.isfinite(v) else v)
+                          for k, v in asdict(res).items()}, indent=2))
     else:
         for key, value in asdict(res).items():
-            print(f"{key:28s} {value:.6g}")
+            if key == "oscillation_frequency" and not math.isfinite(value):
+                print(f"{key:28s} {NO_OSCILLATION} ({res.oscillation_maxima} torque maximum "
+                      f"in the 0.2 s window)")
+            elif isinstance(value, str):
+                print(f"{key:28s} {value}")
+            else:
+                print(f"{key:28s} {value:.6g}")
     if args.plot is not None:
         plot(args.plot, t, torque, gap_recovery(gap, args.nominal_gap), ev, field, gap_names)
     return 0
