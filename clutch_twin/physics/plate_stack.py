@@ -385,8 +385,8 @@ class PlateStack:
                v_guess: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple] | None:
         """Solve ``x = ax + beta*h*v``, ``M*(v - av) = beta*h*F(x, v)`` by Newton.
 
-        Converged at the iterate whose Newton update is below ``1e-9 + 1e-7*max|v|``
-        [m/s]: that iterate (the point the forces were evaluated at, so the outputs
+        Converged at the iterate whose Newton update is below ``1e-7 + 1e-6*max|v|``
+        [m/s] (a position error below ``beta*h*1e-7`` ~ 3e-11 m per step): that iterate (the point the forces were evaluated at, so the outputs
         come with it, no further evaluation) is the solution.  The tridiagonal system
         is solved by LAPACK ``gtsv``.  Returns ``(x, v, evaluation)`` or None."""
         m = self.mass
@@ -401,7 +401,7 @@ class PlateStack:
                                       force - mbh * (v - av), overwrite_b=True)
             if info != 0:
                 return None
-            if np.abs(dv).max() <= 1e-9 + 1e-7 * np.abs(v).max():
+            if np.abs(dv).max() <= 1e-7 + 1e-6 * np.abs(v).max():
                 return x, v, ev
             v = v + dv
         return None
