@@ -17,7 +17,7 @@ Run: .venv/bin/python benchmarks/run_speed.py
 
 Also: RTF of config/programs/separation.yaml on config/separation_bench.yaml (plate
 stack, oil film, temperature field; truth/plates at 1 kHz and the field at 10 Hz in the
-bag).  Goal (issue 10): RTF >= 5 with the full bag.
+bag).  Goal (issue 10): RTF >= 5 with the full bag; also with ``stack.substeps=1``.
 """
 from __future__ import annotations
 
@@ -179,6 +179,11 @@ def main() -> None:
         print(f"separation.yaml on separation_bench.yaml {'with recording' if record else 'without bag'}: "
               f"{res.duration:.3f} s simulated in {wall:.3f} s wall, RTF {r:.1f} (CPU-time RTF "
               f"{res.cpu_rtf:.1f}; goal >= 5)" + (f", {res.messages} messages" if record else ""))
+    r, wall, res = rtf("separation.yaml", record=True, config=sep_cfg,
+                       overrides=["clutch_plant.k1.stack.substeps=1"])
+    print(f"separation.yaml on separation_bench.yaml with recording, stack.substeps=1 (one BDF2 "
+          f"step per 1 ms period; figures within 3 % of 8 substeps): RTF {r:.1f} (CPU-time RTF "
+          f"{res.cpu_rtf:.1f})")
     _, wall_ours, ours = rtf("engage.yaml", record=False, overrides=AS_BEFORE)
     peak_ours = ours.packs["k1"].peak_torque
     rtol = 1e-3

@@ -28,20 +28,26 @@ CASES = [
     ("speed difference 180 r/min", {}, 180),
     ("speed difference 720 r/min", {}, 720),
 ]
+#: the study's measured mean contact stress [Pa] (PHYSICS 1.1/3.2), by speed difference [r/min]
+STUDY_STRESS = {180: 5.6e5, 720: 1.8e6}
 
 
 def main() -> None:
     print("| case | separation time [s] | max separation speed [mm/s] | torque peak [N·m] | "
-          "torque oscillation amplitude [N·m] | steel-plate rise [K] | spread [K] | "
-          "mean contact stress [Pa] |")
-    print("|---|---|---|---|---|---|---|---|")
+          "torque oscillation amplitude [N·m] | oscillation frequency [Hz] | steel-plate rise [K] | "
+          "spread [K] | mean contact stress, model [Pa] | study [Pa] |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for name, kw, n in CASES:
         run = simulate_separation(StackParams(**kw), dw=n * W, duration=1.5)
         r, _ = analyse(run.t, run.x, run.v, run.gap, run.contact_force, run.torque,
                        run.nominal_gap, run.face_area, run.field)
+        freq = (f"{r.oscillation_frequency:.1f}" if math.isfinite(r.oscillation_frequency)
+                else f"{r.oscillation} ({r.oscillation_maxima} max.)")
+        study = f"{STUDY_STRESS[n]:.2g}" if n in STUDY_STRESS and not kw else "-"
         print(f"| {name} | {r.separation_time:.3f} | {r.max_separation_speed_mm_s:.0f} | "
-              f"{r.torque_peak:.0f} | {r.oscillation_amplitude:.2f} | {r.temperature_rise:.2f} | "
-              f"{r.temperature_spread:.2f} | {r.mean_contact_stress:.3g} |")
+              f"{r.torque_peak:.0f} | {r.oscillation_amplitude:.2f} | {freq} | "
+              f"{r.temperature_rise:.2f} | {r.temperature_spread:.2f} | "
+              f"{r.mean_contact_stress:.3g} | {study} |")
 
 
 if __name__ == "__main__":
