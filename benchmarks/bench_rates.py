@@ -101,6 +101,24 @@ def analyse(bag: Path, packs: list[str]) -> list[tuple]:
     return rows
 
 
+def node_cpu(bag: Path) -> dict[str, float]:
+    """Last ``cpu_seconds`` each node reported on ``/diagnostics`` in ``bag`` (thread CPU time
+    of its callbacks: the node's own load, whatever else runs on the machine)."""
+    from clutch_twin.view.bagsource import _diagnostic_events
+    out: dict[str, float] = {}
+    for ev in _diagnostic_events(bag, ["/diagnostics"], 0.0):
+        for st in ev["data"]:
+            if "cpu_seconds" in st["values"]:
+                out[st["name"].rsplit("/", 1)[-1]] = float(st["values"]["cpu_seconds"])
+    return out
+
+
+def model_seconds(bag: Path) -> float:
+    """Model time the plant ran: the span of ``truth/joint_states`` header stamps [s]."""
+    td = read_topics(bag, [full_name("truth/joint_states")])[full_name("truth/joint_states")]
+    return float(td.t[-1] - td.t[0]) if len(td.t) > 1 else 0.0
+
+
 def long_program(program: Path, duration: float, folder: Path) -> Path:
     """``program`` followed by a hold, so the bench runs about ``duration`` s after the start."""
     import yaml
@@ -112,7 +130,7 @@ def long_program(program: Path, duration: float, folder: Path) -> Path:
 
 
 def run_mode(mode: str, duration: float, program: Path, config: Path = ROOT / "config" / "hmcvt.yaml",
-             packs: list[str] | None = None) -> None:
+             packs: list[str] | None = None, lockstep: bool = False) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "bag"
         program = long_program(program, duration, Path(tmp))
@@ -124,6 +142,8 @@ def run_mode(mode: str, duration: float, program: Path, config: Path = ROOT / "c
                "--duration", str(duration + 5.0)]
         if mode == "composed":
             cmd.append("--composed")
+        if lockstep:
+            cmd.append("--lockstep")
         t0 = time.monotonic()
         proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 text=True)
@@ -153,10 +173,17 @@ def run_mode(mode: str, duration: float, program: Path, config: Path = ROOT / "c
         for line in output.splitlines():
             if line.startswith("clutch-twin launch: overruns") or "program" in line and "aborted" in line:
                 print(line[:400])
+        cpu = node_cpu(bag)
+        if cpu:
+            sim = model_seconds(bag)
+            print(f"CPU in each node's callbacks (last /diagnostics cpu_seconds) per simulated second "
+                  f"({sim:.2f} s simulated): " + ", ".join(
+                      f"{k} {v / max(sim, 1e-9) * 1e3:.0f} ms/s" for k, v in sorted(cpu.items())))
         print("CPU per process (share of one core over the run, from /proc):")
         for pid, (label, c1) in sorted(cpu_last.items(), key=lambda kv: kv[1][0]):
             c0 = cpu_first[pid][1]
-            print(f"  {label:<22} pid {pid:<8} {100.0 * (c1 - c0) / max(wall, 1e-9):6.1f} %")
+            print(f"  {label:<22} pid {pid:<8} {100.0 * (c1 - c0) / max(wall, 1e-9):6.1f} %  "
+                  f"({c1 - c0:.2f} s CPU)")
 
 
 def main() -> None:
@@ -166,6 +193,9 @@ def main() -> None:
     parser.add_argument("--program", default=str(ROOT / "config" / "programs" / "hm1_to_hm2.yaml"))
     parser.add_argument("--config", default=str(ROOT / "config" / "hmcvt.yaml"),
                         help="bench params file (default config/hmcvt.yaml)")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="lockstep time (rates are then not real time; the CPU seconds per "
+                             "process per simulated second are the nodes' cost, independent of load)")
     args = parser.parse_args()
     from clutch_twin.bench.config_model import load_bench_config
     packs = list(load_bench_config(Path(args.config), []).packs)
@@ -174,7 +204,7 @@ def main() -> None:
           f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}; bench {args.config}")
     modes = ("composed", "processes") if args.mode == "both" else (args.mode,)
     for mode in modes:
-        run_mode(mode, args.duration, Path(args.program), Path(args.config), packs)
+        run_mode(mode, args.duration, Path(args.program), Path(args.config), packs, args.lockstep)
         print(f"load average after the run: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
 
 
