@@ -386,9 +386,10 @@ class PlateStack:
         """Solve ``x = ax + beta*h*v``, ``M*(v - av) = beta*h*F(x, v)`` by Newton.
 
         Converged at the iterate whose Newton update is below ``1e-7 + 1e-6*max|v|``
-        [m/s] (a position error below ``beta*h*1e-7`` ~ 3e-11 m per step): that iterate (the point the forces were evaluated at, so the outputs
-        come with it, no further evaluation) is the solution.  The tridiagonal system
-        is solved by LAPACK ``gtsv``.  Returns ``(x, v, evaluation)`` or None."""
+        [m/s] (a position error below ``beta*h*1e-7`` ~ 3e-11 m per step): that iterate
+        (the point the forces were evaluated at, so the outputs come with it, no
+        further evaluation) is the solution.  The tridiagonal system is solved by
+        LAPACK ``gtsv``.  Returns ``(x, v, evaluation)`` or None."""
         m = self.mass
         bh = beta * h
         mbh = m / bh
