@@ -11,6 +11,11 @@ nominal rate, p50/p99 of the period error (from header stamps), samples missing
 device holds >= 250 Hz on them.
 
 Run: .venv/bin/python benchmarks/bench_rates.py [--duration 30] [--mode composed|processes|both]
+
+Separation bench (issue 10: the DDS clutch_plant holds 1 kHz with the plate stack in composed
+mode, ``truth/plates/k1`` at 1 kHz and ``truth/temperature_field/k1`` at 10 Hz included):
+``--config config/separation_bench.yaml --program config/programs/separation.yaml --mode composed``.
+The plant's share of a core and its overrun report (from the launcher's summary) are printed.
 """
 from __future__ import annotations
 
@@ -30,7 +35,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from clutch_twin.bag.reader import read_topics  # noqa: E402
-from clutch_twin.bag.topics import bench_topics, full_name  # noqa: E402
+from clutch_twin.bag.topics import bench_topics, full_name, plate_topics  # noqa: E402
 
 CLK = os.sysconf("SC_CLK_TCK")
 
@@ -75,7 +80,8 @@ def _node_processes(root_pid: int) -> dict[int, str]:
 def analyse(bag: Path, packs: list[str]) -> list[tuple]:
     """(topic, count, rate, nominal, p50 err, p99 err, missing) per periodic topic."""
     specs = [s for s in bench_topics(packs) if s.rate_hz and s.direction in ("sensor", "truth")]
-    data = read_topics(bag, [full_name(s.name) for s in specs])
+    data = read_topics(bag, None)
+    specs += [s for s in plate_topics(packs) if full_name(s.name) in data]
     rows = []
     for s in specs:
         td = data.get(full_name(s.name))
@@ -95,6 +101,24 @@ def analyse(bag: Path, packs: list[str]) -> list[tuple]:
     return rows
 
 
+def node_cpu(bag: Path) -> dict[str, float]:
+    """Last ``cpu_seconds`` each node reported on ``/diagnostics`` in ``bag`` (thread CPU time
+    of its callbacks: the node's own load, whatever else runs on the machine)."""
+    from clutch_twin.view.bagsource import _diagnostic_events
+    out: dict[str, float] = {}
+    for ev in _diagnostic_events(bag, ["/diagnostics"], 0.0):
+        for st in ev["data"]:
+            if "cpu_seconds" in st["values"]:
+                out[st["name"].rsplit("/", 1)[-1]] = float(st["values"]["cpu_seconds"])
+    return out
+
+
+def model_seconds(bag: Path) -> float:
+    """Model time the plant ran: the span of ``truth/joint_states`` header stamps [s]."""
+    td = read_topics(bag, [full_name("truth/joint_states")])[full_name("truth/joint_states")]
+    return float(td.t[-1] - td.t[0]) if len(td.t) > 1 else 0.0
+
+
 def long_program(program: Path, duration: float, folder: Path) -> Path:
     """``program`` followed by a hold, so the bench runs about ``duration`` s after the start."""
     import yaml
@@ -105,7 +129,8 @@ def long_program(program: Path, duration: float, folder: Path) -> Path:
     return out
 
 
-def run_mode(mode: str, duration: float, program: Path) -> None:
+def run_mode(mode: str, duration: float, program: Path, config: Path = ROOT / "config" / "hmcvt.yaml",
+             packs: list[str] | None = None, lockstep: bool = False) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "bag"
         program = long_program(program, duration, Path(tmp))
@@ -113,10 +138,12 @@ def run_mode(mode: str, duration: float, program: Path) -> None:
         env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
         env["ROS_DOMAIN_ID"] = str(random.randint(120, 200))
         cmd = [sys.executable, "-m", "clutch_twin.cli", "launch", "--config",
-               str(ROOT / "config" / "hmcvt.yaml"), "--program", str(program), "--record", str(bag),
+               str(config), "--program", str(program), "--record", str(bag),
                "--duration", str(duration + 5.0)]
         if mode == "composed":
             cmd.append("--composed")
+        if lockstep:
+            cmd.append("--lockstep")
         t0 = time.monotonic()
         proc = subprocess.Popen(cmd, cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                                 text=True)
@@ -140,13 +167,23 @@ def run_mode(mode: str, duration: float, program: Path) -> None:
               "in the header stamps (the model's period grid)")
         print(f"{'topic':<30}{'msgs':>8}{'rate Hz':>10}{'nominal':>9}{'p50 err ms':>12}{'p99 err ms':>12}"
               f"{'missing':>9}")
-        for name, n, rate, nominal, p50, p99, missing in analyse(bag, ["k1", "k2"]):
+        for name, n, rate, nominal, p50, p99, missing in analyse(bag, packs or ["k1", "k2"]):
             print(f"{name:<30}{n:>8}{rate:>10.1f}{nominal:>9.0f}{p50 * 1e3:>12.3f}{p99 * 1e3:>12.3f}"
                   f"{missing:>9}")
+        for line in output.splitlines():
+            if line.startswith("clutch-twin launch: overruns") or "program" in line and "aborted" in line:
+                print(line[:400])
+        cpu = node_cpu(bag)
+        if cpu:
+            sim = model_seconds(bag)
+            print(f"CPU in each node's callbacks (last /diagnostics cpu_seconds) per simulated second "
+                  f"({sim:.2f} s simulated): " + ", ".join(
+                      f"{k} {v / max(sim, 1e-9) * 1e3:.0f} ms/s" for k, v in sorted(cpu.items())))
         print("CPU per process (share of one core over the run, from /proc):")
         for pid, (label, c1) in sorted(cpu_last.items(), key=lambda kv: kv[1][0]):
             c0 = cpu_first[pid][1]
-            print(f"  {label:<22} pid {pid:<8} {100.0 * (c1 - c0) / max(wall, 1e-9):6.1f} %")
+            print(f"  {label:<22} pid {pid:<8} {100.0 * (c1 - c0) / max(wall, 1e-9):6.1f} %  "
+                  f"({c1 - c0:.2f} s CPU)")
 
 
 def main() -> None:
@@ -154,12 +191,21 @@ def main() -> None:
     parser.add_argument("--duration", type=float, default=30.0)
     parser.add_argument("--mode", choices=("composed", "processes", "both"), default="both")
     parser.add_argument("--program", default=str(ROOT / "config" / "programs" / "hm1_to_hm2.yaml"))
+    parser.add_argument("--config", default=str(ROOT / "config" / "hmcvt.yaml"),
+                        help="bench params file (default config/hmcvt.yaml)")
+    parser.add_argument("--lockstep", action="store_true",
+                        help="lockstep time (rates are then not real time; the CPU seconds per "
+                             "process per simulated second are the nodes' cost, independent of load)")
     args = parser.parse_args()
+    from clutch_twin.bench.config_model import load_bench_config
+    packs = list(load_bench_config(Path(args.config), []).packs)
     print(f"machine: {platform.node()} {platform.machine()}, {os.cpu_count()} cores, "
-          f"python {platform.python_version()}")
+          f"python {platform.python_version()}, load average "
+          f"{' '.join(f'{x:.1f}' for x in os.getloadavg())}; bench {args.config}")
     modes = ("composed", "processes") if args.mode == "both" else (args.mode,)
     for mode in modes:
-        run_mode(mode, args.duration, Path(args.program))
+        run_mode(mode, args.duration, Path(args.program), Path(args.config), packs, args.lockstep)
+        print(f"load average after the run: {' '.join(f'{x:.1f}' for x in os.getloadavg())}")
 
 
 if __name__ == "__main__":
