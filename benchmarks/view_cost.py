@@ -9,6 +9,15 @@ time of the process over a wall-clock interval, in % of one core):
 2. with one page open in headless Chromium (selenium, Debian's chromium and
    chromium-driver) drawing the strip charts.
 
+The load of the machine changes both: a loaded machine makes every wake-up
+dearer and may make the bench publish fewer messages.  So the view's CPU is
+also given per bench-second (CPU seconds of the view / (messages the bench
+published on truth/joint_states during the interval / 1000 Hz, its device
+rate); the counts come from the publication sequence numbers of the samples the
+view took, ``/api/stats``) and per thousand messages published on all the
+topics the view subscribed to.  Run it several times; the load average is
+printed with the figures.
+
 Latency: the page records, at each draw, now − the newest header stamp drawn
 of each stamped topic (bench stamps are wall time; browser and bench share the
 clock), i.e. DDS → 50 Hz sampling → the server's 50 ms push → SSE → drawn.
@@ -27,6 +36,7 @@ import subprocess
 import sys
 import tempfile
 import time
+import urllib.request
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
@@ -46,6 +56,8 @@ steps:
 """
 SETTLE = 6.0      # s after the view is up (discovery, subscriptions)
 MEASURE = 20.0    # s per phase
+JOINT_STATES = "/bench/truth/joint_states"
+DEVICE_RATE = 1000.0   # Hz: single_clutch.yaml's device_period 1 ms
 
 
 def cpu_seconds(pid: int) -> float:
@@ -57,6 +69,35 @@ def cpu_percent(pid: int, seconds: float) -> float:
     c0, t0 = cpu_seconds(pid), time.monotonic()
     time.sleep(seconds)
     return 100.0 * (cpu_seconds(pid) - c0) / (time.monotonic() - t0)
+
+
+def stats(url: str) -> dict:
+    with urllib.request.urlopen(url + "api/stats", timeout=10) as reply:
+        return json.load(reply)
+
+
+class Phase:
+    """The view's CPU over ``seconds``: % of one core, per bench-second, per 1000 messages."""
+
+    def __init__(self, pid: int, url: str, seconds: float) -> None:
+        s0, c0, t0 = stats(url), cpu_seconds(pid), time.monotonic()
+        time.sleep(seconds)
+        s1, c1, t1 = stats(url), cpu_seconds(pid), time.monotonic()
+        self.cpu = c1 - c0
+        self.percent = 100.0 * self.cpu / (t1 - t0)
+        pub = {k: v - s0["published"].get(k, 0) for k, v in s1["published"].items()}
+        self.bench_seconds = pub.get(JOINT_STATES, 0) / DEVICE_RATE
+        self.messages = sum(pub.values())
+        self.wall = t1 - t0
+
+    def line(self, label: str) -> str:
+        per_bench = (f"{1e3 * self.cpu / self.bench_seconds:5.0f} ms CPU per bench-second"
+                     if self.bench_seconds else "no bench-seconds (joint_states not seen)")
+        per_msg = (f", {1e6 * self.cpu / self.messages:5.1f} us per message published "
+                   f"({self.messages / self.wall:.0f}/s)" if self.messages else "")
+        return (f"  view CPU, {label:22s} {self.percent:5.1f} % of one core (goal < 15 %); "
+                f"{per_bench}{per_msg}; bench ran {self.bench_seconds / self.wall:.2f}x "
+                "its 1 kHz")
 
 
 def main() -> int:
@@ -88,7 +129,8 @@ def main() -> int:
             print("the view did not start:\n" + (tmp / "view.log").read_text())
             return 1
         time.sleep(SETTLE)
-        idle = cpu_percent(view.pid, MEASURE)
+        load_idle = os.getloadavg()
+        idle = Phase(view.pid, url, MEASURE)
         bench_cpu = cpu_percent(bench.pid, 5.0)
 
         from selenium import webdriver
@@ -107,7 +149,7 @@ def main() -> int:
             time.sleep(SETTLE)
             driver.execute_script("window.viewStats.latencies = []")
             n0 = driver.execute_script("return window.viewStats.samples")
-            paged = cpu_percent(view.pid, MEASURE)
+            paged = Phase(view.pid, url, MEASURE)
             stats = driver.execute_script("return window.viewStats")
         finally:
             driver.quit()
@@ -119,10 +161,10 @@ def main() -> int:
         load = os.getloadavg()
         print(f"clutch-twin view while a composed bench runs (single_clutch.yaml, k1 engaged; "
               f"bench process {bench_cpu:.0f} % of one core)")
-        print(f"  machine load average {load[0]:.2f} / {load[1]:.2f} (1 / 5 min) on "
-              f"{os.cpu_count()} cores: shared with parallel work, figures measured under it")
-        print(f"  view CPU, subscribed, no page:    {idle:5.1f} % of one core  (goal < 15 %)")
-        print(f"  view CPU, one page open:          {paged:5.1f} % of one core  (goal < 15 %)")
+        print(f"  machine load average {load_idle[0]:.2f} then {load[0]:.2f} (1 min), "
+              f"{load[1]:.2f} (5 min) on {os.cpu_count()} cores: figures measured under it")
+        print(idle.line("subscribed, no page:"))
+        print(paged.line("one page open:"))
         print(f"  samples to the page: {(stats['samples'] - n0) / MEASURE:.0f}/s over "
               f"{stats['panels']} panels; draws {stats['draws']}")
         print(f"  latency topic stamp -> drawn: p50 {p(0.5):.0f} ms, p95 {p(0.95):.0f} ms, "

@@ -427,6 +427,52 @@ def test_event_stream_sends_a_snapshot_then_new_samples(served: Served) -> None:
         conn.close()
 
 
+def test_without_a_page_the_hub_encodes_nothing_and_a_page_gets_the_samples_once() -> None:
+    model = ViewModel(window=5.0, rate=50.0)
+    hub = Hub(model, time.time)
+    sid = "/bench/sensors/pressure/k1:fluid_pressure"
+    model.add("/bench/sensors/pressure/k1", FLUID_PRESSURE_TYPE, 10.0, {"fluid_pressure": 1.0},
+              True)
+    model.on_estop(True, 10.0)
+    hub.step()
+    assert hub.sent == 0
+    q, first = hub.register()
+    snapshot = json.loads(first[len(b"data: "):])
+    assert snapshot["points"][sid] == [[10.0], [1.0]]
+    assert snapshot["state"]["estop"]["active"] is True
+    hub.step()
+    assert hub.sent == 0 and q.empty()          # nothing new since the snapshot
+    model.add("/bench/sensors/pressure/k1", FLUID_PRESSURE_TYPE, 10.1, {"fluid_pressure": 2.0},
+              True)
+    hub.step()
+    update = json.loads(q.get_nowait()[len(b"data: "):])
+    assert update["points"] == {sid: [[10.1], [2.0]]} and "panels" not in update
+
+
+def test_stats_are_served_only_when_the_subscriber_gives_them() -> None:
+    counters = {"taken": 3, "published": {"/bench/truth/joint_states": 60}, "topics": 1}
+    with_stats = ViewServer(("127.0.0.1", 0), mode="live", meta={}, stats=lambda: counters)
+    without = ViewServer(("127.0.0.1", 0), mode="bag", meta={}, bag_json=b"{}")
+    threads = [threading.Thread(target=s.serve_forever, kwargs={"poll_interval": 0.05},
+                                daemon=True) for s in (with_stats, without)]
+    for t in threads:
+        t.start()
+    try:
+        for server, status in ((with_stats, 200), (without, 404)):
+            conn = http.client.HTTPConnection("127.0.0.1", server.port, timeout=10)
+            conn.request("GET", "/api/stats")
+            r = conn.getresponse()
+            body = json.loads(r.read())
+            conn.close()
+            assert r.status == status
+            if status == 200:
+                assert body == counters
+    finally:
+        for server in (with_stats, without):
+            server.shutdown()
+            server.server_close()
+
+
 def test_install_carries_the_page(tmp_path: Path) -> None:
     subprocess.run([sys.executable, "setup.py", "-q", "egg_info", "--egg-base", str(tmp_path)],
                    cwd=REPO, check=True, capture_output=True)

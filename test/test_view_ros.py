@@ -8,6 +8,7 @@ the test's ROS domain (localhost discovery) and are destroyed at the end.
 from __future__ import annotations
 
 import threading
+import time
 from typing import Any, Iterator
 
 import pytest
@@ -144,3 +145,27 @@ def test_estop_command_publishes_and_a_missing_controller_is_reported(
                                  "(is the controller running?)"
     with pytest.raises(ValueError, match="unknown command 'reboot'"):
         node.command("reboot")
+
+
+def test_the_view_counts_what_the_bench_published_from_the_samples_it_took(
+        view: tuple[Any, Any, Any]) -> None:
+    from std_msgs.msg import Float64
+
+    from clutch_twin.nodes.common import BENCH_QOS
+
+    model, node, source = view
+    pub = source.create_publisher(Float64, "motor/torque_limit", BENCH_QOS)
+    topic = "/bench/motor/torque_limit"
+
+    def first_taken() -> bool:
+        pub.publish(Float64(data=1.0))
+        return topic in node.stats()["published"] or node.taken > 0
+    assert wait_until(first_taken, 30.0, interval=0.01)
+    before = node.stats()["published"].get(topic, 0)
+    for i in range(300):
+        pub.publish(Float64(data=float(i)))
+        time.sleep(0.001)
+    # KEEP_LAST 1: the last message is taken in the end, so every one published counts
+    assert wait_until(lambda: node.stats()["published"].get(topic, 0) - before >= 300, 30.0)
+    stats = node.stats()
+    assert stats["taken"] < stats["published"][topic]   # decimated: not every one was taken

@@ -5,16 +5,24 @@ it looks at the ROS graph and subscribes to each new topic of the namespace
 (``internal/*`` excluded), so the panels follow the bench that runs.
 
 Cost: an rclpy callback per message would cost a third of a core per 1 kHz
-topic (DESIGN §3).  The data topics are therefore subscribed BEST_EFFORT with
-KEEP_LAST 1 in a callback group no executor runs (and without QoS event
-handlers, so they add nothing to the executor's wait set), and a thread of
-the node takes the latest message of each at ``rate`` (50 Hz): the middleware
-keeps overwriting one sample, Python touches 50 per second and topic --
-decimation by sampling -- and the executor wakes only for the state topics,
-the services and the discovery timer.
+topic (DESIGN §3).  Every subscription of the view is therefore in a callback
+group no executor runs (and without QoS event handlers, so it adds nothing to
+a wait set), and one thread of the node takes the messages at ``rate``
+(50 Hz): the data topics are BEST_EFFORT with KEEP_LAST 1, so the middleware
+keeps overwriting one sample and Python takes (and decodes) the newest one of
+each topic per poll -- decimation by sampling, before deserialising;
 ``estop``, ``controller/status`` and ``/diagnostics``
 (diagnostic_msgs/DiagnosticArray, whether or not a node publishes it yet) are
-low-rate state: reliable, every message through the executor.
+low-rate state, every message of which the poll takes.  The same thread looks
+at the graph every ``discovery_period``.  An executor is needed only for the
+answers of the controller's services (commands), so it hardly ever wakes.
+What remains is mostly Fast DDS receiving every sample of the 1 kHz topics
+(its shared-memory listener thread, outside Python: 5-25 µs a sample with the
+load of the machine).  A DDS
+content filter on the header stamp would keep those samples out of the view,
+but Fast DDS evaluates it in the publisher: it made each publish() of the
+bench 30-40 µs dearer (measured), more than the view saves, on the process
+that must keep 1 kHz.
 
 Commands (only when the server allows them): ``start``/``abort`` call the
 controller's ``controller/start`` and ``controller/abort`` services
@@ -52,7 +60,9 @@ IGNORED = frozenset({"/rosout", "/parameter_events"})
 SAMPLE_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
                         history=HistoryPolicy.KEEP_LAST, depth=1,
                         durability=DurabilityPolicy.VOLATILE)
-STATE_QOS = reliable_qos(10)
+#: the poll takes every state message: depth for a poll delayed by seconds (status at 10 Hz)
+STATE_QOS = reliable_qos(100)
+NO_EVENTS = SubscriptionEventCallbacks(use_default_callbacks=False)
 #: /diagnostics: best-effort matches publishers of either reliability (1 Hz on this host)
 DIAGNOSTICS_QOS = QoSProfile(reliability=ReliabilityPolicy.BEST_EFFORT,
                              history=HistoryPolicy.KEEP_LAST, depth=50,
@@ -147,17 +157,21 @@ class ViewNode(Node):
         self._lock = threading.Lock()
         self.rejected: dict[str, int] = {}
         self.taken = 0
+        #: per data topic: messages its publisher sent while subscribed (from the
+        #: publication sequence numbers of the samples taken; one publisher per topic)
+        self.published: dict[str, int] = {}
+        self._seq: dict[str, int] = {}
         self._estop_pub = self.create_publisher(Bool, "estop", COMMAND_QOS)
         self._triggers = {"start": self.create_client(Trigger, "controller/start"),
                          "abort": self.create_client(Trigger, "controller/abort")}
-        self.create_subscription(DiagnosticStatus, "controller/status", self._on_status,
-                                 STATE_QOS, raw=True)
-        self.create_subscription(Bool, "estop", self._on_estop, STATE_QOS)
-        self.create_subscription(DiagnosticArray, DIAGNOSTICS, self._on_diagnostics,
-                                 DIAGNOSTICS_QOS)
+        self._status = self._polled_sub(DiagnosticStatus, "controller/status", STATE_QOS)
+        self._estop = self._polled_sub(Bool, "estop", STATE_QOS)
+        self._diagnostics = self._polled_sub(DiagnosticArray, DIAGNOSTICS, DIAGNOSTICS_QOS)
         self._state_topics = {self.resolve_topic_name("controller/status"),
                               self.resolve_topic_name("estop"), DIAGNOSTICS}
-        self.create_timer(discovery_period, self.discover)
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
+        self._discovery_period = discovery_period
+        self._next_discovery = time.monotonic() + discovery_period
         self.discover()
         self._period = 1.0 / rate
         self._stop = threading.Event()
@@ -165,8 +179,15 @@ class ViewNode(Node):
         self._poller.start()
 
     # ------------------------------------------------------------ topics
-    def _now(self) -> float:
-        return self.get_clock().now().nanoseconds / _NS
+    def _polled_sub(self, cls: type, topic: str, qos: QoSProfile) -> Any:
+        return self.create_subscription(cls, topic, _never, qos, raw=True,
+                                        callback_group=self._polled, event_callbacks=NO_EVENTS)
+
+    def now(self) -> float:
+        """The node's time [s]: wall clock, or ``/clock`` with use_sim_time."""
+        if self._sim_time:
+            return self.get_clock().now().nanoseconds / _NS
+        return time.time()
 
     def discover(self) -> None:
         """Subscribe to the namespace's topics that appeared since the last call."""
@@ -187,9 +208,7 @@ class ViewNode(Node):
                 self._skipped.add(name)
                 continue
             with self._lock:
-                sub = self.create_subscription(
-                    cls, name, _never, SAMPLE_QOS, raw=True, callback_group=self._polled,
-                    event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+                sub = self._polled_sub(cls, name, SAMPLE_QOS)
                 self._subs[name] = (sub, types[0], cls)
             if self.bridge is not None:
                 self.bridge.advertise(name, types[0])
@@ -206,10 +225,7 @@ class ViewNode(Node):
             wanted = self.bridge.has_sinks(name)
             with self._lock:
                 if wanted and name not in self._full:
-                    self._full[name] = self.create_subscription(
-                        cls, name, _never, reliable_qos(1000), raw=True,
-                        callback_group=self._polled,
-                        event_callbacks=SubscriptionEventCallbacks(use_default_callbacks=False))
+                    self._full[name] = self._polled_sub(cls, name, reliable_qos(1000))
                 elif not wanted and name in self._full:
                     self.destroy_subscription(self._full.pop(name))
 
@@ -222,6 +238,14 @@ class ViewNode(Node):
                 due = time.monotonic()   # fell behind (a loaded machine): no burst to catch up
             elif delay > 0 and self._stop.wait(delay):
                 break
+            if time.monotonic() >= self._next_discovery:
+                self._next_discovery = time.monotonic() + self._discovery_period
+                try:
+                    self.discover()
+                except Exception as exc:  # noqa: BLE001 - the context went away at shutdown
+                    if self.context.ok():
+                        self.get_logger().error(f"discovery failed: {exc}")
+                    break
             with self._lock:
                 if self._stop.is_set():
                     break
@@ -239,8 +263,12 @@ class ViewNode(Node):
         super().destroy_node()
 
     def poll(self) -> None:
-        """Take the newest message of every data topic (and, for Foxglove, all of some)."""
-        now = self._now()
+        """Take the newest message of every data topic (and, for Foxglove, all of some), and
+        every state message."""
+        now = self.now()
+        self._take_all(self._status, self._on_status)
+        self._take_all(self._estop, self._on_estop)
+        self._take_all(self._diagnostics, self._on_diagnostics)
         for name, (sub, msgtype, cls) in list(self._subs.items()):
             # KEEP_LAST 1: one take empties the queue (a sample arriving meanwhile waits
             # for the next poll)
@@ -248,6 +276,7 @@ class ViewNode(Node):
                 got = sub.handle.take_message(sub.msg_type, True)
             if got is not None:
                 self.taken += 1
+                self._count(name, got[1])
                 self._add(name, msgtype, cls, got[0], now)
                 if self.bridge is not None and name not in self._full:
                     self.bridge.log(name, got[0], int(now * _NS))
@@ -259,6 +288,30 @@ class ViewNode(Node):
                     if nxt is None:
                         break
                     self.bridge.log(name, nxt[0], int(now * _NS))
+
+    def _count(self, name: str, info: Any) -> None:
+        seq = info.get("publication_sequence_number") if isinstance(info, dict) else None
+        if not seq:
+            return
+        last = self._seq.get(name)
+        self._seq[name] = seq
+        if last is not None and seq > last:
+            self.published[name] = self.published.get(name, 0) + seq - last
+
+    def stats(self) -> dict[str, Any]:
+        """Messages taken and published on the data topics (for benchmarks/view_cost.py)."""
+        with self._lock:
+            return {"taken": self.taken, "published": dict(self.published),
+                    "topics": len(self._subs)}
+
+    @staticmethod
+    def _take_all(sub: Any, handler: Any, most: int = 1000) -> None:
+        for _ in range(most):
+            with sub.handle:
+                got = sub.handle.take_message(sub.msg_type, True)
+            if got is None:
+                return
+            handler(got[0])
 
     def _add(self, name: str, msgtype: str, cls: type, raw: bytes, now: float) -> None:
         try:
@@ -281,20 +334,30 @@ class ViewNode(Node):
         except M.CdrError as exc:
             self.get_logger().warning(f"controller/status: undecodable message ignored ({exc})")
             return
-        self.model.on_status(status, self._now())
+        self.model.on_status(status, self.now())
         if self.bridge is not None:
             self.bridge.log_state(self.resolve_topic_name("controller/status"), STATUS_TYPE,
                                   raw)
 
-    def _on_estop(self, msg: Any) -> None:
-        self.model.on_estop(bool(msg.data), self._now())
+    def _on_estop(self, raw: bytes) -> None:
+        try:
+            active = M.decode_bool(raw)
+        except M.CdrError as exc:
+            self.get_logger().warning(f"estop: undecodable message ignored ({exc})")
+            return
+        self.model.on_estop(bool(active), self.now())
 
-    def _on_diagnostics(self, msg: Any) -> None:
+    def _on_diagnostics(self, raw: bytes) -> None:
+        try:
+            msg = deserialize_message(raw, DiagnosticArray)
+        except Exception as exc:  # noqa: BLE001 - rclpy's deserialisation error
+            self.get_logger().warning(f"{DIAGNOSTICS}: undecodable message ignored ({exc})")
+            return
         statuses = [{"level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes)
                      else int(s.level), "name": s.name, "message": s.message,
                      "hardware_id": s.hardware_id,
                      "values": {kv.key: kv.value for kv in s.values}} for s in msg.status]
-        self.model.on_diagnostics(statuses, self._now())
+        self.model.on_diagnostics(statuses, self.now())
 
     # ---------------------------------------------------------- commands
     def command(self, action: str, timeout: float = 5.0) -> tuple[bool, str]:

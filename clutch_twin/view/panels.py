@@ -343,6 +343,14 @@ class ViewModel:
             self._transitions = []
         return update if len(update) > 1 else None
 
+    def drop_update_locked(self) -> None:
+        """Forget what changed since the last update (no page to send it to; lock held)."""
+        for s in self._series.values():
+            if s.pending:
+                s.pending = []
+        self._panels_changed = self._state_changed = False
+        self._transitions = []
+
     def snapshot_locked(self, now: float) -> dict[str, Any]:
         """Everything a new page needs: panels, the history, the state (lock held)."""
         points = {}

@@ -7,7 +7,8 @@ are plain POSTs.  A websocket library would add a dependency for nothing the
 page needs.
 
 Routes: ``/`` the page, ``/static/<file>`` its assets (package data, no CDN),
-``/api/meta`` mode and options, ``/api/events`` the live stream (SSE: a
+``/api/meta`` mode and options, ``/api/stats`` the subscriber's counters (live),
+``/api/events`` the live stream (SSE: a
 snapshot, then an update at most every ``push_period``), ``/api/bag`` a bag's
 data (``--bag``), ``POST /api/command`` an operator command.
 
@@ -109,18 +110,26 @@ class Hub:
 
     def _run(self) -> None:
         while not self._stop.wait(self.period):
-            with self.model.lock:
-                update = self.model.take_update_locked(self.clock())
-                targets = list(self.clients)
-            if update is None or not targets:
-                continue
-            data = event(update)
-            self.sent += 1
-            for q in targets:
-                if not _offer(q, data):
-                    with self.model.lock:
-                        self.clients.discard(q)
-                    _offer(q, None, force=True)
+            self.step()
+
+    def step(self) -> None:
+        """One push: what changed to every page; with no page, forget it (cheap)."""
+        with self.model.lock:
+            if not self.clients:
+                # a page that comes gets a snapshot, not the pending samples
+                self.model.drop_update_locked()
+                return
+            update = self.model.take_update_locked(self.clock())
+            targets = list(self.clients)
+        if update is None:
+            return
+        data = event(update)
+        self.sent += 1
+        for q in targets:
+            if not _offer(q, data):
+                with self.model.lock:
+                    self.clients.discard(q)
+                _offer(q, None, force=True)
 
 
 def _offer(q: queue.Queue[bytes | None], item: bytes | None, force: bool = False) -> bool:
@@ -156,7 +165,8 @@ class ViewServer(ThreadingHTTPServer):
                  hub: Hub | None = None, bag_json: bytes | None = None,
                  command: Callable[[str], tuple[bool, str]] | None = None,
                  allow_commands: bool = False, token: str | None = None,
-                 check_host: bool = True) -> None:
+                 check_host: bool = True,
+                 stats: Callable[[], dict[str, Any]] | None = None) -> None:
         super().__init__(address, ViewHandler)
         self.mode = mode
         self.meta = dict(meta, mode=mode, commands=bool(allow_commands))
@@ -166,6 +176,7 @@ class ViewServer(ThreadingHTTPServer):
         self.allow_commands = allow_commands
         self.token = token
         self.check_host = check_host
+        self.stats = stats
         self.rejected = 0
         self.accepted = 0
         port = self.server_address[1]
@@ -233,6 +244,8 @@ class ViewHandler(BaseHTTPRequestHandler):
                 self._send(200, body, STATIC_TYPES[Path(name).suffix])
         elif path == "/api/meta":
             self._json(200, self.server.meta)
+        elif path == "/api/stats" and self.server.stats is not None:
+            self._json(200, self.server.stats())
         elif path == "/api/events" and self.server.hub is not None:
             self._events()
         elif path == "/api/bag" and self.server.bag_gz is not None:
@@ -358,10 +371,11 @@ def run_view(args: argparse.Namespace, ready: Callable[[ViewServer], None] | Non
                                 bag_json=json.dumps(payload, separators=(",", ":")).encode(),
                                 check_host=host not in ("0.0.0.0", "::"))
         else:
-            hub, command = _start_live(args, host, cleanup)
+            hub, node = _start_live(args, host, cleanup)
             server = ViewServer((host, args.port), mode="live", meta=meta, hub=hub,
-                                command=command, allow_commands=args.allow_commands,
-                                token=token, check_host=host not in ("0.0.0.0", "::"))
+                                command=node.command, allow_commands=args.allow_commands,
+                                token=token, check_host=host not in ("0.0.0.0", "::"),
+                                stats=node.stats)
             hub.start()
             cleanup.append(hub.stop)
         cleanup.append(server.server_close)
@@ -395,7 +409,7 @@ def run_view(args: argparse.Namespace, ready: Callable[[ViewServer], None] | Non
 
 
 def _start_live(args: argparse.Namespace, host: str, cleanup: list[Callable[[], None]]
-                ) -> tuple[Hub, Callable[[str], tuple[bool, str]]]:
+                ) -> tuple[Hub, Any]:
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -430,7 +444,8 @@ def _start_live(args: argparse.Namespace, host: str, cleanup: list[Callable[[], 
     def spin() -> None:
         try:
             while not done.is_set() and context.ok():
-                executor.spin_once(timeout_sec=0.1)
+                # only the answers of the controller's services wake it (ViewNode's doc)
+                executor.spin_once(timeout_sec=0.5)
         except Exception as exc:  # noqa: BLE001 - the context went away at shutdown
             if not done.is_set():
                 _say(f"subscriber stopped: {exc}")
@@ -444,8 +459,7 @@ def _start_live(args: argparse.Namespace, host: str, cleanup: list[Callable[[], 
         executor.shutdown(timeout_sec=0)
 
     cleanup.append(stop_spin)
-    clock = node.get_clock()
-    return Hub(model, lambda: clock.now().nanoseconds * 1e-9), node.command
+    return Hub(model, node.now), node
 
 
 class _Signals:
