@@ -207,6 +207,54 @@ def test_bag_payload_has_the_bench_panels_decimated_and_the_program_events(run_b
     json.dumps(payload, allow_nan=False)   # what the server sends
 
 
+DRY_PROGRAM = """\
+name: dry_short
+description: a short launch of the dry-clutch rig
+steps:
+  - name: engage
+    set:
+      motor_speed: 1000.0
+      actuator: {c1: {profile: exponential, closure: 0.4, tau: 0.2}}
+    wait: {time: 0.6}
+"""
+DYNO_PROGRAM = """\
+name: dyno_short
+description: idle, then a short ramp of the centrifugal-clutch dynamometer
+steps:
+  - name: idle
+    set: {motor_speed: 172.788, load_motor_torque: 2.2}
+    wait: {time: 0.3}
+  - name: ramp
+    set: {motor_speed: {ramp_to: 420.97, duration: 0.3}}
+    wait: {time: 0.3}
+"""
+
+
+@pytest.mark.parametrize(("config", "program", "own_panels"), [
+    ("dry_clutch_rig.yaml", DRY_PROGRAM, {"clamp_load", "actuator_commands"}),
+    ("centrifugal_dyno.yaml", DYNO_PROGRAM, {"load_motor/torque_command",
+                                             "sensors/acceleration/vertical",
+                                             "sensors/acceleration/horizontal"}),
+], ids=["dry_clutch_rig", "centrifugal_dyno"])
+def test_bags_of_the_in_process_benches_play_with_panels_of_their_own_topics(
+        tmp_path: Path, config: str, program: str, own_panels: set[str]) -> None:
+    # the dry rig and the dynamometer run in-process only: the view shows their bags
+    (tmp_path / "p.yaml").write_text(program)
+    out = tmp_path / "run"
+    assert main(["run", "--config", str(REPO / "config" / config), "--program",
+                 str(tmp_path / "p.yaml"), "--out", str(out)]) == 0
+    payload = load_bag(out)
+    panels = {p["id"] for p in payload["panels"]}
+    assert own_panels | {"sensors/torque_speed#velocity", "truth/joint_states#velocity"} \
+        <= panels, panels
+    assert "pressure" not in panels and "valve_commands" not in panels   # no wet packs
+    for panel in payload["panels"]:
+        if panel["id"] in own_panels:   # every line of the bench's own panels has samples
+            assert all(payload["points"][s["id"]][0] for s in panel["series"]), panel
+    states = [e["data"]["values"]["state"] for e in payload["events"] if e["kind"] == "status"]
+    assert states[-1] == "done"
+
+
 def test_bag_state_events_carry_trips_estop_and_diagnostics(tmp_path: Path) -> None:
     from clutch_twin.bag.messages import encode_bool, encode_status
     from clutch_twin.bag.writer import BagWriter, default_typestore

@@ -351,3 +351,53 @@ def test_bag_plays_into_the_page_with_a_time_slider(processes: Processes,
         assert state[0] == "done"
         shot = screenshot(driver, tmp_path, "view_bag.png")
         assert shot.stat().st_size > 10_000
+
+
+HMCVT_NODES = DEVICES_AND_CONTROLLER   # the same devices, two packs
+
+
+def test_hmcvt_page_charts_both_packs_and_shows_every_node_diagnostics(
+        processes: Processes, tmp_path: Path) -> None:
+    """The README's screenshot (docs/view.png is this test's ``view_hmcvt.png``)."""
+    params = {"controller": {"program": str(REPO / "config" / "programs" / "hm1_to_hm2.yaml"),
+                             "autostart": False}}
+    processes.start(["python", "-m", "clutch_twin.launcher", "composed", "--config",
+                     str(REPO / "config" / "hmcvt.yaml"), "--nodes", HMCVT_NODES, "--params",
+                     json.dumps(params)], name="hmcvt")
+    view, url, token = start_view(processes, "--allow-commands")
+    with chromium(tmp_path) as driver:
+        driver.get(url + "#token=" + token)
+        page_until(driver, "window.viewStats.state === 'idle'", what="program state idle")
+        names = page_until(
+            driver, "(() => { const n = [...document.querySelectorAll('#diagnostics tr')]"
+                    ".filter(r => r.querySelector('.lvl')).map(r => r.children[1].textContent);"
+                    " return n.length >= 8 && n; })()",
+            what="/diagnostics of the bench's nodes")
+        for node in ("solenoid_valve", "clutch_plant", "drive_motor", "powder_brake",
+                     "torque_speed_sensor", "pressure_sensor", "temperature_sensor",
+                     "controller"):
+            assert any(node in n for n in names), names
+        legends = page_until(
+            driver, "(() => { const out = {}; for (const s of window.viewSeries.values())"
+                    " if (s.chart) (out[s.chart.panel.id] = out[s.chart.panel.id] || [])"
+                    ".push(s.label); return out.pressure && out.pressure.length >= 4 && out; })()",
+            what="the pressure lines of both packs")
+        assert {"sensors/pressure/k1", "sensors/pressure/k2", "truth/pressure/k1",
+                "truth/pressure/k2"} <= set(legends["pressure"]), legends
+        assert {"sensors/temperature/k1", "sensors/temperature/k2"} <= \
+            set(legends["temperature"]), legends
+        driver.find_element("id", "btn-start").click()
+        page_until(driver, "window.viewStats.state === 'running'", what="state running")
+        # the shift's last step, or its end: on a loaded machine the bench may lag and the
+        # program abort on its overlap timeout (the bench's business, not the view's)
+        page_until(driver, "document.getElementById('program-step').textContent"
+                           ".includes('HM2') || ['done', 'aborted'].includes("
+                           "window.viewStats.state)", timeout=2 * WAIT,
+                   what="the program's HM2 step or its end")
+        page_until(driver, "document.querySelector('[data-panel=valve_commands]') !== null",
+                   what="the valve command chart")
+        time.sleep(1.0)
+        shot = screenshot(driver, tmp_path, "view_hmcvt.png")
+        page_until(driver, "['done', 'aborted'].includes(window.viewStats.state)",
+                   timeout=2 * WAIT, what="the program's end")
+    assert shot.stat().st_size > 10_000

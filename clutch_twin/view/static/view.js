@@ -223,8 +223,9 @@ function showState(st) {
   const diags = Object.entries(st.diagnostics || {});
   $("diagnostics").innerHTML = diags.length ? "<tbody>" + diags.map(([name, d]) => {
     const vals = Object.entries(d.values || {}).map(([k, v]) => `${escapeHtml(k)}=${escapeHtml(v)}`).join(" ");
-    return `<tr><td><span class="lvl l${d.level}"></span></td><td>${escapeHtml(name)}</td>` +
-           `<td>${escapeHtml(d.message)}</td></tr>` + (vals ? `<tr><td></td><td colspan="2" class="vals">${vals}</td></tr>` : "");
+    return `<tr><td><span class="lvl l${d.level}"></span></td><td title="${escapeHtml(name)}">${escapeHtml(name)}</td>` +
+           `<td title="${escapeHtml(d.message)}">${escapeHtml(d.message)}</td></tr>` +
+           (vals ? `<tr><td></td><td colspan="2" class="vals" title="${vals}">${vals}</td></tr>` : "");
   }).join("") + "</tbody>" : `<tbody><tr><td class="dim">no /diagnostics received</td></tr></tbody>`;
 }
 
