@@ -289,6 +289,30 @@ def test_bag_state_events_carry_trips_estop_and_diagnostics(tmp_path: Path) -> N
     assert payload["panels"] == []
 
 
+def test_the_bind_warning_is_printed_before_the_view_serves(run_bag: Path, capsys,
+                                                           monkeypatch) -> None:
+    import argparse
+
+    from clutch_twin.view import server
+
+    # the tests serve on loopback only: stand in a warning for 127.0.0.1
+    warned: list[tuple[str, bool]] = []
+
+    def warning(host: str, commands: bool = False) -> str:
+        warned.append((host, commands))
+        return f"WARNING: serving on {host} (test)"
+    monkeypatch.setattr(server, "bind_warning", warning)
+    parser = argparse.ArgumentParser()
+    server.add_view_parser(parser.add_subparsers())
+    args = parser.parse_args(["view", "--bag", str(run_bag), "--port", "0"])
+    stop = threading.Event()
+    assert server.run_view(args, ready=lambda _: stop.set(), stop=stop) == 0
+    captured = capsys.readouterr()
+    assert warned == [("127.0.0.1", False)]
+    assert "clutch-twin view: WARNING: serving on 127.0.0.1 (test)" in captured.err
+    assert "serving http://127.0.0.1:" in captured.out
+
+
 def test_view_of_a_missing_bag_exits_2_naming_it(tmp_path: Path, capsys) -> None:
     assert main(["view", "--bag", str(tmp_path / "nope")]) == 2
     assert "nope: no such bag" in capsys.readouterr().err
