@@ -207,6 +207,54 @@ def test_bag_payload_has_the_bench_panels_decimated_and_the_program_events(run_b
     json.dumps(payload, allow_nan=False)   # what the server sends
 
 
+DRY_PROGRAM = """\
+name: dry_short
+description: a short launch of the dry-clutch rig
+steps:
+  - name: engage
+    set:
+      motor_speed: 1000.0
+      actuator: {c1: {profile: exponential, closure: 0.4, tau: 0.2}}
+    wait: {time: 0.6}
+"""
+DYNO_PROGRAM = """\
+name: dyno_short
+description: idle, then a short ramp of the centrifugal-clutch dynamometer
+steps:
+  - name: idle
+    set: {motor_speed: 172.788, load_motor_torque: 2.2}
+    wait: {time: 0.3}
+  - name: ramp
+    set: {motor_speed: {ramp_to: 420.97, duration: 0.3}}
+    wait: {time: 0.3}
+"""
+
+
+@pytest.mark.parametrize(("config", "program", "own_panels"), [
+    ("dry_clutch_rig.yaml", DRY_PROGRAM, {"clamp_load", "actuator_commands"}),
+    ("centrifugal_dyno.yaml", DYNO_PROGRAM, {"load_motor/torque_command",
+                                             "sensors/acceleration/vertical",
+                                             "sensors/acceleration/horizontal"}),
+], ids=["dry_clutch_rig", "centrifugal_dyno"])
+def test_bags_of_the_in_process_benches_play_with_panels_of_their_own_topics(
+        tmp_path: Path, config: str, program: str, own_panels: set[str]) -> None:
+    # the dry rig and the dynamometer run in-process only: the view shows their bags
+    (tmp_path / "p.yaml").write_text(program)
+    out = tmp_path / "run"
+    assert main(["run", "--config", str(REPO / "config" / config), "--program",
+                 str(tmp_path / "p.yaml"), "--out", str(out)]) == 0
+    payload = load_bag(out)
+    panels = {p["id"] for p in payload["panels"]}
+    assert own_panels | {"sensors/torque_speed#velocity", "truth/joint_states#velocity"} \
+        <= panels, panels
+    assert "pressure" not in panels and "valve_commands" not in panels   # no wet packs
+    for panel in payload["panels"]:
+        if panel["id"] in own_panels:   # every line of the bench's own panels has samples
+            assert all(payload["points"][s["id"]][0] for s in panel["series"]), panel
+    states = [e["data"]["values"]["state"] for e in payload["events"] if e["kind"] == "status"]
+    assert states[-1] == "done"
+
+
 def test_bag_state_events_carry_trips_estop_and_diagnostics(tmp_path: Path) -> None:
     from clutch_twin.bag.messages import encode_bool, encode_status
     from clutch_twin.bag.writer import BagWriter, default_typestore
@@ -239,6 +287,30 @@ def test_bag_state_events_carry_trips_estop_and_diagnostics(tmp_path: Path) -> N
                                              "hardware_id": "powder_brake",
                                              "values": {"slip_power": "9000"}}]
     assert payload["panels"] == []
+
+
+def test_the_bind_warning_is_printed_before_the_view_serves(run_bag: Path, capsys,
+                                                           monkeypatch) -> None:
+    import argparse
+
+    from clutch_twin.view import server
+
+    # the tests serve on loopback only: stand in a warning for 127.0.0.1
+    warned: list[tuple[str, bool]] = []
+
+    def warning(host: str, commands: bool = False) -> str:
+        warned.append((host, commands))
+        return f"WARNING: serving on {host} (test)"
+    monkeypatch.setattr(server, "bind_warning", warning)
+    parser = argparse.ArgumentParser()
+    server.add_view_parser(parser.add_subparsers())
+    args = parser.parse_args(["view", "--bag", str(run_bag), "--port", "0"])
+    stop = threading.Event()
+    assert server.run_view(args, ready=lambda _: stop.set(), stop=stop) == 0
+    captured = capsys.readouterr()
+    assert warned == [("127.0.0.1", False)]
+    assert "clutch-twin view: WARNING: serving on 127.0.0.1 (test)" in captured.err
+    assert "serving http://127.0.0.1:" in captured.out
 
 
 def test_view_of_a_missing_bag_exits_2_naming_it(tmp_path: Path, capsys) -> None:
@@ -425,6 +497,52 @@ def test_event_stream_sends_a_snapshot_then_new_samples(served: Served) -> None:
         assert points == [1.0, 2.0] and state["estop"]["active"] is True
     finally:
         conn.close()
+
+
+def test_without_a_page_the_hub_encodes_nothing_and_a_page_gets_the_samples_once() -> None:
+    model = ViewModel(window=5.0, rate=50.0)
+    hub = Hub(model, time.time)
+    sid = "/bench/sensors/pressure/k1:fluid_pressure"
+    model.add("/bench/sensors/pressure/k1", FLUID_PRESSURE_TYPE, 10.0, {"fluid_pressure": 1.0},
+              True)
+    model.on_estop(True, 10.0)
+    hub.step()
+    assert hub.sent == 0
+    q, first = hub.register()
+    snapshot = json.loads(first[len(b"data: "):])
+    assert snapshot["points"][sid] == [[10.0], [1.0]]
+    assert snapshot["state"]["estop"]["active"] is True
+    hub.step()
+    assert hub.sent == 0 and q.empty()          # nothing new since the snapshot
+    model.add("/bench/sensors/pressure/k1", FLUID_PRESSURE_TYPE, 10.1, {"fluid_pressure": 2.0},
+              True)
+    hub.step()
+    update = json.loads(q.get_nowait()[len(b"data: "):])
+    assert update["points"] == {sid: [[10.1], [2.0]]} and "panels" not in update
+
+
+def test_stats_are_served_only_when_the_subscriber_gives_them() -> None:
+    counters = {"taken": 3, "published": {"/bench/truth/joint_states": 60}, "topics": 1}
+    with_stats = ViewServer(("127.0.0.1", 0), mode="live", meta={}, stats=lambda: counters)
+    without = ViewServer(("127.0.0.1", 0), mode="bag", meta={}, bag_json=b"{}")
+    threads = [threading.Thread(target=s.serve_forever, kwargs={"poll_interval": 0.05},
+                                daemon=True) for s in (with_stats, without)]
+    for t in threads:
+        t.start()
+    try:
+        for server, status in ((with_stats, 200), (without, 404)):
+            conn = http.client.HTTPConnection("127.0.0.1", server.port, timeout=10)
+            conn.request("GET", "/api/stats")
+            r = conn.getresponse()
+            body = json.loads(r.read())
+            conn.close()
+            assert r.status == status
+            if status == 200:
+                assert body == counters
+    finally:
+        for server in (with_stats, without):
+            server.shutdown()
+            server.server_close()
 
 
 def test_install_carries_the_page(tmp_path: Path) -> None:
