@@ -14,8 +14,8 @@ PACKAGE = "clutch_twin"
 
 #: DESIGN §4 executables: one console script per node, plus the user's command.
 NODE_EXECUTABLES = [
-    "solenoid_valve", "drive_motor", "clutch_plant", "powder_brake",
-    "torque_speed_sensor", "pressure_sensor", "temperature_sensor",
+    "solenoid_valve", "clutch_actuator", "drive_motor", "clutch_plant", "powder_brake",
+    "torque_speed_sensor", "pressure_sensor", "temperature_sensor", "clamp_load_sensor",
     "controller", "recorder", "replayer", "bench_clock",
 ]
 

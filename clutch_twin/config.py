@@ -57,15 +57,15 @@ __all__ = [
 ]
 
 NODE_NAMES: tuple[str, ...] = (
-    "solenoid_valve", "drive_motor", "clutch_plant", "powder_brake",
-    "torque_speed_sensor", "pressure_sensor", "temperature_sensor",
+    "solenoid_valve", "clutch_actuator", "drive_motor", "clutch_plant", "powder_brake",
+    "torque_speed_sensor", "pressure_sensor", "temperature_sensor", "clamp_load_sensor",
     "controller", "recorder", "replayer", "bench_clock",
 )
 """Node names a params file may address (DESIGN §4)."""
 
-SECTION_NAMES: tuple[str, ...] = NODE_NAMES + ("clutch_actuator", "clamp_load_sensor")
-"""Sections a params file may have: the nodes, and devices of the dry-clutch rig that run in
-process only so far (no node executable yet)."""
+SECTION_NAMES: tuple[str, ...] = NODE_NAMES
+"""Sections a params file may have: the nodes (every device section, the dry-clutch rig's
+``clutch_actuator`` and ``clamp_load_sensor`` included, has its node executable)."""
 
 COMMON_KEY = "/**"
 PARAMS_KEY = "ros__parameters"

@@ -175,7 +175,9 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
     if any(s.device for s in specs):
         from clutch_twin.bench.config_model import bench_config
 
-        bench_config(pf)
+        actuated = list(bench_config(pf).actuators)
+        if actuated and "recorder" in params:    # dry clutches' topics subscribed at start
+            params["recorder"].setdefault("actuated", actuated)
     missing = [s for s in specs if importlib.util.find_spec(s.module) is None]
     if missing:
         raise LaunchError("node executable(s) not available (module missing): "

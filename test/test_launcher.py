@@ -91,6 +91,8 @@ def test_table_names_match_setup_py_and_the_config_loader() -> None:
     assert [s.executable for s in table.device_specs()] == [
         "solenoid_valve", "drive_motor", "clutch_plant", "powder_brake",
         "torque_speed_sensor", "pressure_sensor", "temperature_sensor"]
+    assert [s.executable for s in table.bench_device_specs(REPO / "config" / "dry_clutch_rig.yaml")] == [
+        "clutch_actuator", "drive_motor", "clutch_plant", "torque_speed_sensor", "clamp_load_sensor"]
     assert all(s.module == f"clutch_twin.nodes.{s.executable}" for s in table.NODES)
 
 

@@ -109,12 +109,19 @@ class StabilityResult:
 
 
 def engagement_window(sig: Signals, kiss_load: float, lock_threshold: float) -> tuple[float, float | None]:
-    """``(t_kiss, t_lock)`` [s]: first ``W > kiss_load``; first ``|slip| <= lock_threshold`` after it."""
+    """``(t_kiss, t_lock)`` [s]: first ``W > kiss_load``; first ``|slip| <= lock_threshold`` after it.
+
+    A bench that held its initial state before it started (the DDS wiring holds until the
+    controller starts it, so a run that starts at the kiss point records the kiss load
+    meanwhile) starts the engagement at its last held sample, the start instant.
+    """
     above = np.nonzero(sig.load > kiss_load)[0]
     if len(above) == 0:
         raise S.StabilityError(f"the clamp load never exceeds the kiss load {kiss_load:g} N "
                                f"(max {float(np.max(sig.load)) if len(sig.load) else 0.0:g} N): no engagement")
-    i0 = int(above[0])
+    moved = np.nonzero((sig.slip != sig.slip[0]) | (sig.torque != sig.torque[0]))[0]
+    last_held = int(moved[0]) - 1 if len(moved) else len(sig.slip) - 1
+    i0 = max(int(above[0]), last_held)
     locked = np.nonzero(np.abs(sig.slip[i0:]) <= lock_threshold)[0]
     t_lock = float(sig.t[i0 + int(locked[0])]) if len(locked) else None
     return float(sig.t[i0]), t_lock

@@ -273,7 +273,7 @@ class BenchNode(Node):
         """Keep ``self.speed`` [rad/s] at the velocity of ``joint`` in ``truth/joint_states``
         (the device's own encoder); bad buffers are rejected."""
         self.speed = 0.0
-        field = JointField(joint, "velocity")
+        field = self._speed_field = JointField(joint, "velocity")
 
         def on_truth(raw: bytes) -> None:
             try:

@@ -85,6 +85,11 @@ class JointField:
         self._names: tuple[str, ...] | None = None
         self._index = -1
 
+    def rebind(self, joint: str) -> None:
+        """Read joint ``joint`` from now on."""
+        self.joint = joint
+        self._names = None
+
     def read(self, raw: bytes) -> tuple[int, float]:
         """``(stamp_ns, value)``; CdrError for a bad buffer, KeyError if the joint is missing."""
         stamp, names, *arrays = self._decoder.decode(raw)

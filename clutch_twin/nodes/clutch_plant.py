@@ -5,7 +5,8 @@ it (:func:`clutch_twin.bench.config_model.plant_config`): every parameter
 ``NAME.KEY`` of an element with ``NAME.type`` (or the legacy two-node form).
 
 Holds the latest value of each internal input -- ``internal/clamp_force``
-(clamp force per pack [N]), ``internal/motor_torque`` [N·m] and
+(clamp force per pack [N], from the solenoid valve or, for a dry clutch, the
+``clutch_actuator``), ``internal/motor_torque`` [N·m] and
 ``internal/brake_torque`` [N·m] (wiring doc) -- and, on a timer on its ROS
 clock, advances the plant by every whole device period elapsed (physics
 substeps inside ``Drivetrain.step``; a late tick catches up every elapsed
@@ -80,7 +81,8 @@ class ClutchPlant(BenchNode):
         self._truth_enc = JointStateEncoder(self.truth.names)
         self._truth_pub = self.create_publisher(JointState, TRUTH_JOINTS, BENCH_QOS)
         self._temp_pubs = [(k, self.create_publisher(Temperature, truth_temperature(k),
-                                                     BENCH_QOS)) for k in self.packs]
+                                                     BENCH_QOS))
+                           for k in self.packs if k in self.truth.temperature]  # dry disc: none
         self._info_pub = self.create_publisher(DiagnosticStatus, BENCH_INFO, INFO_QOS)
         self.enable_trips()
         self._forces = JointStateDecoder()
@@ -88,13 +90,15 @@ class ClutchPlant(BenchNode):
         self._brake = JointField("brake", "effort")
         self.subscribe(JointState, CLAMP_FORCE, self._on_clamp_force, LATEST_QOS, raw=True)
         self.subscribe(JointState, MOTOR_TORQUE, self._on_motor_torque, LATEST_QOS, raw=True)
-        self.subscribe(JointState, BRAKE_TORQUE, self._on_brake_torque, LATEST_QOS, raw=True)
+        if "brake_torque" in self.network.bindings():    # the dry rig has no brake
+            self.subscribe(JointState, BRAKE_TORQUE, self._on_brake_torque, LATEST_QOS, raw=True)
         self.follow_commands([])
         self.host_estop_latch()
         self.subscribe_estop()
         self._info_pub.publish(bench_info_status(
             self.packs, {k: float(getattr(self.network.friction(k).params, "ratio", 1.0))
-                         for k in self.packs}, self.period, self.get_name()))
+                         for k in self.packs}, self.period, self.get_name(),
+            motor_at=self._motor_at()))
         self._timer = self.period_timer(self._tick)
         self.announce(f"{self.plant.substeps} physics substeps per period")
 
@@ -110,6 +114,12 @@ class ClutchPlant(BenchNode):
                 self.declare_parameter(name, p.value)
             own[name] = self.get_parameter(name).value
         return own
+
+    def _motor_at(self) -> str | None:
+        """The inertia the drive torque acts on (the drive's speed feedback joint), or None."""
+        bound = self.network.bindings().get("motor_torque", ())
+        at = next((c.params["at"] for c in self.network.connections if c.name in bound), None)
+        return str(at) if at is not None else None
 
     # ------------------------------------------------------------ callbacks
     def _on_clamp_force(self, raw: bytes) -> None:

@@ -4,8 +4,11 @@ The core's :class:`~clutch_twin.programs.executor.ProgramExecutor` runs at
 ``rate`` on the node's ROS clock, on the MEASURED sensor topics only (the
 latest ``sensors/torque_speed/*``, ``sensors/pressure/<k>`` and
 ``sensors/temperature/<k>``); the pack ratios come from the latched
-``internal/bench_info`` of the plant.  While a program runs, the command
-topics (``valve/<k>/command``, ``motor/speed_command``,
+``internal/bench_info`` of the plant, the dry clutches' initial actuator
+commands (the kiss point the program's profiles start from) from the latched
+``internal/actuator_info`` of ``clutch_actuator``.  While a program runs, the command
+topics (``valve/<k>/command`` or, for a dry clutch, ``actuator/<k>/command``,
+``motor/speed_command``,
 ``brake/current_command``, ``motor/torque_limit`` once set) are published on
 change and all of them at least at ``command_rate`` (the bench watchdog's
 heartbeat); after the end they hold their last values and nothing more is
@@ -54,6 +57,8 @@ from clutch_twin.nodes.wiring import (
     STATUS_SUB_QOS, TORQUE_LIMIT, BenchInfo, BenchNode, JointStateDecoder, parse_bench_info,
     PeriodSchedule, program_status, sensor_pressure, sensor_temperature, status_fields,
     valve_command)
+from clutch_twin.nodes.names import ACTUATOR_INFO, actuator_command
+from clutch_twin.nodes.status import parse_actuator_info
 from clutch_twin.programs.executor import (
     ABORTED, IDLE, RUNNING, Commands, Measurements, ProgramExecutor)
 from clutch_twin.programs.schema import Program, ProgramError, load_program
@@ -85,17 +90,22 @@ class Controller(BenchNode):
         self.pressure: dict[str, float] = {}
         self.temperature: dict[str, float] = {}
         self._sent: dict[str, float] = {}
+        #: dry clutches' initial commands (internal/actuator_info of clutch_actuator)
+        self.actuator_initial: dict[str, float] = {}
         self._last_heartbeat = 0
         self._heartbeat_ns = int(round(_NS / self.params.command_rate))
+        planned = self._initial_commands()
+        planned.actuator.update({k: 0.0 for k in _actuated(self.program)})
         self._cmd_pubs = {t: self.create_publisher(Float64, t, COMMAND_QOS)
-                          for t in self._command_values(self._initial_commands())}
+                          for t in self._command_values(planned)}
         self._cmd_pubs[TORQUE_LIMIT] = self.create_publisher(Float64, TORQUE_LIMIT, COMMAND_QOS)
         self._status_pub = self.create_publisher(DiagnosticStatus, STATUS, STATUS_QOS)
         self.subscribe(DiagnosticStatus, BENCH_INFO, self._on_bench_info, INFO_QOS)
+        self.subscribe(DiagnosticStatus, ACTUATOR_INFO, self._on_actuator_info, INFO_QOS)
         for side, topic in SHAFT_TOPICS.items():
             self.subscribe(JointState, topic, self._shaft_handler(side, topic), LATEST_QOS,
                            raw=True)
-        for k in self.packs:
+        for k in (k for k in self.packs if k not in _actuated(self.program)):  # wet packs
             self.subscribe(FluidPressure, sensor_pressure(k), self._pressure_handler(k),
                            LATEST_QOS, raw=True)
             self.subscribe(Temperature, sensor_temperature(k), self._temperature_handler(k),
@@ -129,8 +139,10 @@ class Controller(BenchNode):
 
     @property
     def ready(self) -> bool:
-        """The bench is up: its info and both shaft speeds have arrived."""
-        return self.bench is not None and all(v == v for v in self.speed.values())
+        """The bench is up: its info, both shaft speeds and the initial command of every
+        dry clutch the program actuates have arrived."""
+        return (self.bench is not None and all(v == v for v in self.speed.values())
+                and _actuated(self.program) <= set(self.actuator_initial))
 
     def measurements(self, t: float) -> Measurements:
         """What the program sees at ``t`` [s]: the latest sensor readings."""
@@ -143,7 +155,8 @@ class Controller(BenchNode):
         if self.program is None:
             return "no program (set the program parameter)"
         if not self.ready:
-            return "the bench is not up (no internal/bench_info or shaft sensors yet)"
+            return ("the bench is not up (no internal/bench_info, shaft sensors or "
+                    "internal/actuator_info yet)")
         if self.estopped:
             return "estop is active (publish estop false first)"
         if self.state == RUNNING:
@@ -179,7 +192,18 @@ class Controller(BenchNode):
 
     # -------------------------------------------------------------- callbacks
     def _initial_commands(self) -> Commands:
-        return Commands({k: 0.0 for k in self.packs}, 0.0, None, 0.0)
+        return Commands({k: 0.0 for k in self.packs}, 0.0, None, 0.0, dict(self.actuator_initial))
+
+    def _on_actuator_info(self, msg: DiagnosticStatus) -> None:
+        try:
+            initial = parse_actuator_info(msg)
+        except ValueError as exc:
+            self.rejector.reject(ACTUATOR_INFO, str(exc))
+            return
+        initial = {k: c for k, c in initial.items() if k in self.packs}
+        if initial != self.actuator_initial and self.state != RUNNING:
+            self.actuator_initial = initial
+            self.program_executor = None        # started anew from these initial commands
 
     def _on_bench_info(self, msg: DiagnosticStatus) -> None:
         try:
@@ -284,6 +308,10 @@ class Controller(BenchNode):
                 return SetParametersResult(successful=False, reason=str(exc))
             self.program = program
             self.program_executor = None
+            for k in _actuated(program):
+                if actuator_command(k) not in self._cmd_pubs:
+                    self._cmd_pubs[actuator_command(k)] = self.create_publisher(
+                        Float64, actuator_command(k), COMMAND_QOS)
             self.started = False
         return SetParametersResult(successful=True)
 
@@ -332,7 +360,11 @@ class Controller(BenchNode):
             self._last_heartbeat = now
         for topic, value in self._command_values(cmds).items():
             if heartbeat or self._sent.get(topic) != value:
-                self._cmd_pubs[topic].publish(encode_float64(value))
+                pub = self._cmd_pubs.get(topic)
+                if pub is None:
+                    pub = self._cmd_pubs[topic] = self.create_publisher(Float64, topic,
+                                                                        COMMAND_QOS)
+                pub.publish(encode_float64(value))
                 self._sent[topic] = value
         if ex.status_changed:
             self._publish_status()
@@ -340,7 +372,8 @@ class Controller(BenchNode):
             self._program_timer.cancel()
 
     def _command_values(self, cmds: Commands) -> dict[str, float]:
-        values = {valve_command(k): v for k, v in cmds.valve.items()}
+        values = {valve_command(k): v for k, v in cmds.valve.items() if k not in cmds.actuator}
+        values.update({actuator_command(k): v for k, v in cmds.actuator.items()})
         values[SPEED_COMMAND] = cmds.motor_speed
         values[BRAKE_COMMAND] = cmds.brake_current
         if cmds.motor_torque_limit is not None:
@@ -357,6 +390,13 @@ class Controller(BenchNode):
             state, step, step_name, reason = IDLE, -1, "", ""
         self._status_pub.publish(program_status(name, state, step, step_name, reason,
                                                 self.get_name()))
+
+
+def _actuated(program: Program | None) -> set[str]:
+    """The dry clutches whose release actuator ``program`` commands."""
+    if program is None:
+        return set()
+    return {k for step in program.steps for k in step.set.actuator}
 
 
 def create_node(**node_kwargs: Any) -> Controller:

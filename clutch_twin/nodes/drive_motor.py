@@ -2,7 +2,9 @@
 
 Subscribes ``motor/speed_command`` [rad/s], ``motor/torque_limit`` [N·m]
 (std_msgs/Float64), ``estop`` and ``truth/joint_states``, whose ``motor``
-joint velocity is the drive's own speed feedback (its encoder).  Every device
+joint velocity (or that of the inertia ``internal/bench_info`` names as
+``motor_at``, e.g. the dry rig's flywheel) is the drive's own speed feedback
+(its encoder).  Every device
 period it steps the drive model and, once per tick, publishes the torque on
 its rotor as ``internal/motor_torque`` (sensor_msgs/JointState, one joint
 ``motor``, effort [N·m]) for the plant; on ``estop`` it goes to
@@ -17,12 +19,14 @@ from __future__ import annotations
 
 from typing import Any, Sequence
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from sensor_msgs.msg import JointState
 
 from clutch_twin.bag.messages import JointStateEncoder
 from clutch_twin.nodes.common import BENCH_QOS, declare_dataclass_parameters, run_node
 from clutch_twin.nodes.wiring import (
-    MOTOR_TORQUE, SPEED_COMMAND, TORQUE_LIMIT, BenchNode, PeriodSchedule)
+    BENCH_INFO, INFO_QOS, MOTOR_TORQUE, SPEED_COMMAND, TORQUE_LIMIT, BenchNode, PeriodSchedule,
+    parse_bench_info)
 from clutch_twin.physics.motor import DriveMotor, DriveMotorParams
 
 NODE_NAME = "drive_motor"
@@ -46,10 +50,22 @@ class DriveMotorNode(BenchNode):
         self.follow_commands([SPEED_COMMAND, TORQUE_LIMIT], watchdog=True)
         self.subscribe_estop()
         self.follow_joint_speed("motor")
+        # the joint the drive sits on comes with the plant's bench info (e.g. the dry rig's
+        # flywheel); until it arrives, ``motor``
+        self.subscribe(DiagnosticStatus, BENCH_INFO, self._on_bench_info, INFO_QOS)
         self._timer = self.period_timer(self._tick)
         self.announce(f"{self.params.motor_type} drive")
 
     # ------------------------------------------------------------ callbacks
+    def _on_bench_info(self, msg: DiagnosticStatus) -> None:
+        try:
+            joint = parse_bench_info(msg).motor_at
+        except ValueError as exc:
+            self.rejector.reject(BENCH_INFO, str(exc))
+            return
+        if joint != self._speed_field.joint:
+            self._speed_field.rebind(joint)
+
     def _on_speed_command(self, value: float) -> None:
         self.speed_command = value
 

@@ -17,7 +17,7 @@ __all__ = [
     "MOTOR_TORQUE", "QOS", "QosSpec", "SHAFT_JOINTS", "SHAFT_TOPICS", "SPEED_COMMAND",
     "STATUS", "TORQUE_LIMIT", "TRUTH_JOINTS", "command_range", "command_topics",
     "sensor_pressure", "sensor_temperature", "truth_pressure", "truth_temperature",
-    "valve_command",
+    "valve_command", "ACTUATOR_INFO", "actuator_command", "sensor_clamp_load",
 ]
 
 # ------------------------------------------------------------------ topic names
@@ -32,6 +32,9 @@ ESTOP_LATCHED = "internal/estop"
 HEARTBEAT = "internal/heartbeat"
 HEARTBEAT_TYPE = "std_msgs/msg/Header"
 TRUTH_JOINTS = "truth/joint_states"
+#: Dry clutches' release actuators (latched DiagnosticStatus, ``clutch_actuator``): the
+#: actuated clutches and their initial commands, which a controller starts its program from.
+ACTUATOR_INFO = "internal/actuator_info"
 ESTOP = "estop"
 STATUS = "controller/status"
 SPEED_COMMAND = "motor/speed_command"
@@ -46,6 +49,15 @@ DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
 
 def valve_command(k: str) -> str:
     return f"valve/{k}/command"
+
+
+def actuator_command(k: str) -> str:
+    """Release-actuator command of dry clutch ``k`` (0 released .. 1 engaged, DESIGN §3)."""
+    return f"actuator/{k}/command"
+
+
+def sensor_clamp_load(k: str) -> str:
+    return f"sensors/clamp_load/{k}"
 
 
 def truth_pressure(k: str) -> str:
@@ -72,11 +84,11 @@ def command_topics(packs: Sequence[str]) -> list[str]:
 def command_range(topic: str) -> tuple[float | None, float | None]:
     """Accepted ``(lo, hi)`` of a command topic: what a valid shift program may send.
 
-    Valve 0..1 [-]; drive speed any finite value [rad/s] (the drive clips it to
+    Valve and release actuator 0..1 [-]; drive speed any finite value [rad/s] (the drive clips it to
     its own range, as in the in-process bench); torque limit [N·m] and brake
     current [A] >= 0 (the brake clips to its rated current).
     """
-    if topic.startswith("valve/"):
+    if topic.startswith(("valve/", "actuator/")):
         return 0.0, 1.0
     if topic in (TORQUE_LIMIT, BRAKE_COMMAND):
         return 0.0, None

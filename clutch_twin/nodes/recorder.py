@@ -88,6 +88,9 @@ class RecorderParams:
                               "appears under the namespace)")
     packs: list[str] = param([], "-", "clutch packs (the common /** parameter of the params "
                              "file): their bench topics are subscribed at start")
+    actuated: list[str] = param([], "-", "dry clutches among packs (set by clutch-twin launch "
+                                "from the clutch_actuator section): their actuator and "
+                                "clamp-load topics are subscribed at start")
     flush_period: float = param(0.5, "s", "the bag is flushed to disk at least this often",
                                 min=0.0, min_exclusive=True, max=1.0)
     discovery_period: float = param(0.5, "s", "the ROS graph is polled this often for topics "
@@ -128,7 +131,7 @@ class Recorder(Node):
         known: dict[str, str] = {}
         if p.packs:
             try:
-                specs = bench_topics(check_packs(p.packs))
+                specs = bench_topics(check_packs(p.packs), p.actuated)
             except ValueError as exc:
                 raise NodeParamError("packs", str(exc)) from None
             known = {self.resolve_topic_name(s.name): s.msgtype for s in specs}

@@ -9,8 +9,8 @@ from clutch_twin.bag.topics import STATUS_LEVELS, check_packs
 from clutch_twin.nodes.names import BENCH_INFO
 from clutch_twin.programs.executor import ABORTED
 
-__all__ = ["BenchInfo", "bench_info_status", "device_status", "parse_bench_info",
-           "program_status", "status_fields"]
+__all__ = ["BenchInfo", "actuator_info_status", "bench_info_status", "device_status",
+           "parse_actuator_info", "parse_bench_info", "program_status", "status_fields"]
 
 
 def program_status(program: str, state: str, step: int, step_name: str, reason: str,
@@ -36,19 +36,23 @@ def status_fields(msg: Any) -> tuple[str, str, str]:
 
 @dataclass(frozen=True)
 class BenchInfo:
-    """What ``internal/bench_info`` tells a controller: packs, ratios, device period [s]."""
+    """What ``internal/bench_info`` tells a controller: packs, ratios, device period [s];
+    ``motor_at``: the network inertia the drive torque acts on (the drive's speed feedback)."""
 
     packs: tuple[str, ...]
     ratios: Mapping[str, float]
     device_period: float
+    motor_at: str = "motor"
 
 
 def bench_info_status(packs: Sequence[str], ratios: Mapping[str, float], device_period: float,
-                      hardware_id: str = "clutch_plant") -> bytes:
+                      hardware_id: str = "clutch_plant", motor_at: str | None = None) -> bytes:
     """Serialized ``internal/bench_info`` (see the module doc)."""
     values = {"packs": ",".join(packs)}
     values.update({f"ratio.{k}": repr(float(ratios[k])) for k in packs})
     values["device_period"] = repr(float(device_period))
+    if motor_at is not None:
+        values["motor_at"] = motor_at
     return encode_status("bench_info", STATUS_LEVELS["OK"], "", hardware_id, values)
 
 
@@ -71,4 +75,29 @@ def parse_bench_info(msg: Any) -> BenchInfo:
     except (KeyError, ValueError):
         raise ValueError(f"{BENCH_INFO}: device_period missing or not a number: "
                          f"{values.get('device_period')!r}") from None
-    return BenchInfo(packs, ratios, period)
+    return BenchInfo(packs, ratios, period, values.get("motor_at") or "motor")
+
+
+def actuator_info_status(initial: Mapping[str, float], hardware_id: str = "clutch_actuator"
+                         ) -> bytes:
+    """Serialized ``internal/actuator_info``: values ``packs`` (the actuated dry clutches,
+    comma separated) and ``initial_command.<k>`` (the command in force at start [-])."""
+    values = {"packs": ",".join(initial)}
+    values.update({f"initial_command.{k}": repr(float(c)) for k, c in initial.items()})
+    return encode_status("actuator_info", STATUS_LEVELS["OK"], "", hardware_id, values)
+
+
+def parse_actuator_info(msg: Any) -> dict[str, float]:
+    """Initial command per actuated clutch of an ``internal/actuator_info`` message;
+    ValueError naming the key."""
+    values = {kv.key: kv.value for kv in msg.values}
+    packs = check_packs([p for p in values.get("packs", "").split(",") if p])
+    out = {}
+    for k in packs:
+        key = f"initial_command.{k}"
+        try:
+            out[k] = float(values[key])
+        except (KeyError, ValueError):
+            raise ValueError(f"internal/actuator_info: {key} missing or not a number: "
+                             f"{values.get(key)!r}") from None
+    return out

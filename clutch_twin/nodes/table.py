@@ -100,6 +100,9 @@ NODES: tuple[NodeSpec, ...] = (
     _spec("solenoid_valve", "device",
           "proportional / on-off solenoid valve and piston hydraulics of every pack: "
           "valve/<k>/command in, truth/pressure/<k> out"),
+    _spec("clutch_actuator", "device",
+          "release actuator and diaphragm/cushion clamp load of every dry clutch: "
+          "actuator/<k>/command in, clamp load to the plant"),
     _spec("drive_motor", "device",
           "drive motor / engine: motor/speed_command and motor/torque_limit in, drive torque "
           "to the plant"),
@@ -115,6 +118,8 @@ NODES: tuple[NodeSpec, ...] = (
           "piston-line pressure sensor of every pack: sensors/pressure/<k>"),
     _spec("temperature_sensor", "device",
           "infrared steel-plate temperature sensor of every pack: sensors/temperature/<k>"),
+    _spec("clamp_load_sensor", "device",
+          "clamp-load cell of every dry clutch: sensors/clamp_load/<k>"),
     _spec("controller", "controller",
           "executes a shift program: the command topics and controller/status"),
     _spec("recorder", "recorder",

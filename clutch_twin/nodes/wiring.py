@@ -16,10 +16,20 @@ Per node (``in`` = subscribed, ``out`` = published):
   out: ``truth/pressure/<k>`` (sensor_msgs/FluidPressure [Pa], every period);
   ``internal/clamp_force`` (sensor_msgs/JointState, names = packs, position =
   piston travel [m], effort = clamp force on the plates [N], every tick).
+* ``clutch_actuator`` -- one ``ClutchActuator`` (travel lag, diaphragm + cushion
+  clamp-load curve) per dry clutch (the packs with a ``<k>.*`` section).
+  in: ``actuator/<k>/command`` (std_msgs/Float64, 0 released .. 1 engaged),
+  ``estop``; watchdog topics as above.
+  out: ``internal/clamp_force`` (as the valve: names = the dry clutches,
+  position = bearing travel [m], effort = clamp load [N], every tick);
+  ``internal/actuator_info`` (DiagnosticStatus, once, latched: values
+  ``packs`` and ``initial_command.<k>``, which the controller starts its
+  program from).
 * ``drive_motor`` -- ``DriveMotor``.
   in: ``motor/speed_command`` [rad/s], ``motor/torque_limit`` [N·m],
   ``estop``, ``truth/joint_states`` (velocity of joint ``motor``: the drive's
-  own speed feedback); watchdog topics as above.
+  own speed feedback; the joint ``motor_at`` of ``internal/bench_info`` when
+  the plant names one, e.g. the dry rig's ``flywheel``); watchdog topics as above.
   out: ``internal/motor_torque`` (JointState, joint ``motor``, effort = torque
   on the rotor [N·m], every tick, and at once on estop).
 * ``powder_brake`` -- ``PowderBrake``.
@@ -28,9 +38,11 @@ Per node (``in`` = subscribed, ``out`` = published):
   out: ``internal/brake_torque`` (JointState, joint ``brake``, effort =
   torque magnitude [N·m]; position and velocity empty, every tick).
 * ``clutch_plant`` -- ``Drivetrain`` (driveline, packs, plate thermal).
-  in: the three ``internal/*`` inputs above (latest value held), ``estop``.
+  in: the three ``internal/*`` inputs above (latest value held; the brake's
+  only when the network binds one), ``estop``.
   out: ``truth/joint_states`` (every period), ``truth/temperature/<k>``
-  (sensor_msgs/Temperature [°C], 100 Hz), ``internal/bench_info`` (once,
+  (sensor_msgs/Temperature [°C], 100 Hz; packs with plate thermal only, not a
+  dry disc), ``internal/bench_info`` (once,
   latched).
 * ``torque_speed_sensor``: in ``truth/joint_states``; out
   ``sensors/torque_speed/input`` and ``.../output`` at its ``rate``.
@@ -38,6 +50,10 @@ Per node (``in`` = subscribed, ``out`` = published):
   at its ``rate``.
 * ``temperature_sensor``: in ``truth/temperature/<k>``; out
   ``sensors/temperature/<k>`` at its ``rate`` (timer).
+* ``clamp_load_sensor``: in ``internal/actuator_info`` (its channels) and
+  ``internal/clamp_force`` (the dry clutches' loads); out
+  ``sensors/clamp_load/<k>`` (geometry_msgs/WrenchStamped, force.z [N]) at its
+  ``rate``.
 * ``controller``: in ``sensors/*``, ``internal/bench_info``, ``estop``,
   ``controller/status``; out the command topics and ``controller/status``.
 * ``estop`` and ``controller/status`` are also published by the device
@@ -46,7 +62,9 @@ Per node (``in`` = subscribed, ``out`` = published):
 ``internal/bench_info`` (diagnostic_msgs/DiagnosticStatus): ``name`` =
 ``bench_info``, ``hardware_id`` = ``clutch_plant``, values ``packs`` (comma
 separated), ``ratio.<k>`` (input/output speed ratio of pack ``k``) and
-``device_period`` [s]; the controller learns the pack ratios from it.
+``device_period`` [s] and, when the network binds a drive, ``motor_at`` (the
+inertia the drive torque acts on); the controller learns the pack ratios from
+it, the drive its speed-feedback joint.
 
 QoS (values in :data:`clutch_twin.nodes.names.QOS`): every publisher of a
 periodic topic (truth, sensors, internal) uses ``bench`` (reliable, keep-last
