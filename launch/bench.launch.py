@@ -63,7 +63,11 @@ def _bench(context, *args, **kwargs) -> list:
         actions.append(_node("bench_clock", [config, {"lockstep_nodes": participants}]))
     actions += [_node(spec.executable, [config, extra]) for spec in devices]
     if record:
+        from clutch_twin.bench.config_model import load_bench_config
+
+        actuated = list(load_bench_config(config).actuators)   # dry clutches' topics from the start
         recorder = _node("recorder", [config, {"output": record, "storage": storage},
+                                      {"actuated": actuated} if actuated else {},
                                       {"use_sim_time": True} if lockstep else {}])
 
         def beside_bag(event, context) -> None:
