@@ -96,11 +96,12 @@ class ClutchActuator:
             self._alpha = 1.0 - math.exp(-dt / tau) if tau > 0.0 else 1.0
         if self.estopped:
             target = self.curve.params.release_travel
-        elif self._target_of[0] == self.command:
-            target = self._target_of[1]
         else:
-            target = self.target_travel(self.command)
-            self._target_of = (self.command, target)
-        self.travel += (target - self.travel) * self._alpha
-        self.load = self.curve.load(self.travel)
-        return self.load
+            c, target = self._target_of
+            if c != self.command:
+                target = self.target_travel(self.command)
+                self._target_of = (self.command, target)
+        x = self.travel
+        self.travel = x = x + (target - x) * self._alpha
+        self.load = w = self.curve.load(x)
+        return w

@@ -164,6 +164,8 @@ class ClampLoadCurve:
         self._ul = self._u.tolist()
         self._wl = self._w.tolist()
         self.w_max = float(np.interp(p.u_engaged, self._u, self._w))
+        self._u_engaged, self._lever = p.u_engaged, p.lever
+        self._u_last, self._w_last = self._ul[-1], self._wl[-1]
 
     def load_of_deflection(self, u: float) -> float:
         """``W`` [N] at series deflection ``u`` [m] (0 for u <= 0)."""
@@ -188,8 +190,18 @@ class ClampLoadCurve:
         return max(0.0, p.u_engaged - travel / p.lever)
 
     def load(self, travel: float) -> float:
-        """Clamp load ``W`` [N] at bearing travel ``travel`` [m] from the engaged position."""
-        return self.load_of_deflection(self.deflection(travel))
+        """Clamp load ``W`` [N] at bearing travel ``travel`` [m] from the engaged position.
+
+        ``load_of_deflection(deflection(travel))`` inlined (the actuator's per-period call).
+        """
+        u = self._u_engaged - travel / self._lever
+        if not u > 0.0:
+            return 0.0
+        if u >= self._u_last:
+            return self._w_last
+        us, ws = self._ul, self._wl
+        i = bisect.bisect_right(us, u) - 1
+        return ws[i] + (ws[i + 1] - ws[i]) * (u - us[i]) / (us[i + 1] - us[i])
 
     def travel_for_load(self, load: float) -> float:
         """Bearing travel [m] giving clamp load ``load`` [N] (clipped to [0, W_max]).

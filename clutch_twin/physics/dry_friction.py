@@ -22,7 +22,7 @@ from __future__ import annotations
 import bisect
 import math
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence
 
 import numpy as np
 
@@ -129,6 +129,47 @@ class DryFrictionTable:
         a = m[i][j] + (m[i][j + 1] - m[i][j]) * fj
         b = m[i + 1][j] + (m[i + 1][j + 1] - m[i + 1][j]) * fj
         return a + (b - a) * fi
+
+    def of_slip(self, r_eff: float) -> Callable[[float, float], float]:
+        """``mu_k(wr, W)`` at slip ``wr`` [rad/s] (sliding speed ``|wr| * r_eff``) and clamp load
+        ``W`` [N] as one closure: the hot path of the driveline's substeps.
+
+        The interpolation along the load axis is kept for the last ``W`` (the clamp load is
+        constant over a device period's substeps), so a call interpolates along speed only;
+        the arithmetic is that of :meth:`__call__` step by step, the values are identical.
+        """
+        if not self._grid:
+            return lambda wr, w: self(abs(wr) * r_eff, w)
+        xs, ys, rows = self.speeds, self.loads, self.mu
+        x0, xn, y0, yn = xs[0], xs[-1], ys[0], ys[-1]
+        il, jl = self._last
+        bisect_right = bisect.bisect_right
+        last_w = math.nan
+        col: list[float] = []
+
+        def mu_k(wr: float, w: float) -> float:
+            nonlocal last_w, col
+            if w != last_w:
+                if w <= y0:
+                    j, fj = 0, 0.0
+                elif w >= yn:
+                    j, fj = jl, 1.0
+                else:
+                    j = bisect_right(ys, w) - 1
+                    fj = (w - ys[j]) / (ys[j + 1] - ys[j])
+                col = [r[j] + (r[j + 1] - r[j]) * fj for r in rows]
+                last_w = w
+            v = abs(wr) * r_eff
+            if v <= x0:
+                i, fi = 0, 0.0
+            elif v >= xn:
+                i, fi = il, 1.0
+            else:
+                i = bisect_right(xs, v) - 1
+                fi = (v - xs[i]) / (xs[i + 1] - xs[i])
+            a = col[i]
+            return a + (col[i + 1] - a) * fi
+        return mu_k
 
     def gradient_v(self, v: float, w: float) -> float:
         """``d mu_k / d v`` [s/m] at ``(|v|, w)``; zero outside the speed axis (clamped)."""

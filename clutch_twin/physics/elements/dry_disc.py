@@ -44,4 +44,6 @@ class DryDisc(FrictionElement):
 
     def constants(self) -> dict[str, Any]:
         p = self.params
-        return {"mu_k": self.mu_k, "cgeo": p.cgeo, "mu_static": float(p.mu_static)}
+        # one closure per element (the driveline calls it twice per substep while sliding)
+        return {"mu_k": self.table.of_slip(self.r_eff), "cgeo": p.cgeo,
+                "mu_static": float(p.mu_static)}
