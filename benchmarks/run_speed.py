@@ -53,7 +53,7 @@ from clutch_twin.bench.config_model import load_bench_config
 from clutch_twin.bench.runner import run_program
 from clutch_twin.programs.schema import load_program
 root = Path(sys.argv[1])
-cfg = load_bench_config(root / "config" / "hmcvt.yaml")
+cfg = load_bench_config(root / "config" / (sys.argv[3] if len(sys.argv) > 3 else "hmcvt.yaml"))
 prog = load_program(root / "config" / "programs" / sys.argv[2], cfg.packs)
 best = cpu = math.inf
 for _ in range(3):
@@ -66,12 +66,12 @@ print(res.duration / best, res.duration / cpu)
 """
 
 
-def old_rtf(tree: Path, program: str) -> tuple[float, float]:
+def old_rtf(tree: Path, program: str, config: str = "hmcvt.yaml") -> tuple[float, float]:
     """(wall, CPU) RTF with the full bag of the old tree at ``tree`` (its own interpreter)."""
     import os
     import subprocess
     env = dict(os.environ, PYTHONPATH=str(tree), PYTHONDONTWRITEBYTECODE="1")
-    out = subprocess.run([sys.executable, "-c", _OLD_SNIPPET, str(tree), program], env=env,
+    out = subprocess.run([sys.executable, "-c", _OLD_SNIPPET, str(tree), program, config], env=env,
                          capture_output=True, text=True, check=True)
     wall, cpu = out.stdout.strip().splitlines()[-1].split()
     return float(wall), float(cpu)
@@ -158,6 +158,9 @@ def main() -> None:
     import argparse
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--old-tree", type=Path, help="source tree of the pre-network plant to measure now")
+    ap.add_argument("--dry-before", type=Path, metavar="DIR",
+                    help="source tree of the dry rig before a change (e.g. git archive COMMIT), "
+                         "measured alternately with this one: the ratio of the same minute")
     args = ap.parse_args()
     print(f"machine: {platform.node()} {platform.machine()}, python {platform.python_version()}, "
           f"CPU-time RTF = simulated / process CPU time (less sensitive to other load), "
@@ -179,6 +182,23 @@ def main() -> None:
         print(f"separation.yaml on separation_bench.yaml {'with recording' if record else 'without bag'}: "
               f"{res.duration:.3f} s simulated in {wall:.3f} s wall, RTF {r:.1f} (CPU-time RTF "
               f"{res.cpu_rtf:.1f}; goal >= 5)" + (f", {res.messages} messages" if record else ""))
+    dry_cfg = ROOT / "config" / "dry_clutch_rig.yaml"
+    for record in (True, False):
+        r, wall, res = rtf("dry_fast.yaml", record=record, config=dry_cfg)
+        print(f"dry_fast.yaml on dry_clutch_rig.yaml {'with recording' if record else 'without bag'}: "
+              f"{res.duration:.3f} s simulated in {wall:.3f} s wall, RTF {r:.1f} (CPU-time RTF "
+              f"{res.cpu_rtf:.1f}; goal >= 20)" + (f", {res.messages} messages" if record else ""))
+    if args.dry_before:
+        import os
+        now = {"before": [], "after": []}
+        for _ in range(5):          # alternately, so both see the same load
+            now["before"].append(old_rtf(args.dry_before, "dry_fast.yaml", "dry_clutch_rig.yaml"))
+            now["after"].append(old_rtf(ROOT, "dry_fast.yaml", "dry_clutch_rig.yaml"))
+        (bw, bc), (aw, ac) = (tuple(max(x[i] for x in now[k]) for i in (0, 1))
+                              for k in ("before", "after"))
+        print(f"dry_fast.yaml full bag, {args.dry_before} vs this tree, alternately (best of 5 x 3 "
+              f"runs each, load average {os.getloadavg()[0]:.1f}): wall RTF {bw:.1f} -> {aw:.1f}, "
+              f"CPU-time RTF {bc:.1f} -> {ac:.1f} (x{ac / bc:.2f})")
     _, wall_ours, ours = rtf("engage.yaml", record=False, overrides=AS_BEFORE)
     peak_ours = ours.packs["k1"].peak_torque
     rtol = 1e-3

@@ -220,3 +220,28 @@ def test_actuator_clips_and_counts_bad_commands_and_releases_on_estop() -> None:
     assert act.step(1e-3, 1.0) == 0.0
     act.reset()
     assert act.step(1e-3) > 0.0
+
+
+@pytest.mark.parametrize("tab", [
+    DryFrictionTable([0.0, 2.5, 5.0, 10.0], [0.0, 1000.0, 4000.0],
+                     [[0.45, 0.46, 0.49], [0.44, 0.45, 0.48], [0.43, 0.44, 0.47], [0.41, 0.42, 0.45]]),
+    DryFrictionTable([0.0, 10.0], [1000.0], [[0.5], [0.4]]),          # one load: no grid
+])
+def test_the_slip_closure_of_the_driveline_equals_the_table_exactly(tab: DryFrictionTable) -> None:
+    """The hot-path closure (load-axis interpolation kept per clamp load) gives the table's
+    values bit for bit, inside, on the nodes and clamped outside, whatever the load order."""
+    r_eff = 0.0936
+    mu = tab.of_slip(r_eff)
+    rng = np.random.default_rng(3)
+    slips = np.concatenate([rng.uniform(-150.0, 150.0, 300), [0.0, 2.5 / r_eff, -10.0 / r_eff, 1e4]])
+    loads = np.concatenate([rng.uniform(-10.0, 5000.0, 40), [0.0, 1000.0, 4000.0, 6000.0]])
+    for w in np.concatenate([loads, loads[::-1]]):
+        for wr in slips:
+            assert mu(float(wr), float(w)) == tab(abs(float(wr)) * r_eff, float(w))
+
+
+def test_the_clamp_load_of_a_travel_is_the_curve_at_its_deflection_exactly() -> None:
+    curve = ClampLoadCurve(ClampLoadParams())
+    p = curve.params
+    for x in np.linspace(-0.001, p.release_travel * 1.2, 997):
+        assert curve.load(float(x)) == curve.load_of_deflection(curve.deflection(float(x)))

@@ -103,3 +103,13 @@ def test_the_engagement_starts_at_the_bench_start_when_the_bench_held_at_the_kis
     t_kiss, t_lock = engagement_window(sig, 35.0, 0.1)
     assert t_kiss == pytest.approx(t[held - 1])
     assert t_lock == pytest.approx(t[n - 50])
+
+
+def test_describe_shows_the_disc_clamped_by_its_release_actuator(capsys) -> None:
+    from clutch_twin.cli import main
+
+    assert main(["describe", "--config", str(RIG)]) == 0
+    out = capsys.readouterr().out
+    assert "clamp_force <- clutch_actuator c1" in out
+    assert "sensors/clamp_load/c1: clamp load of clutch_actuator c1" in out
+    assert "solenoid_valve" not in out and "sensors/pressure" not in out

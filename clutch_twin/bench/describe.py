@@ -40,7 +40,8 @@ def network_table(cfg: BenchConfig) -> str:
     net = cfg.network
     root, members = rigid_clusters(net)
     plant = Drivetrain(cfg.plant, net, cfg.common.device_period)
-    actuators = {k: "solenoid_valve" for k in cfg.packs}
+    actuators = {k: "clutch_actuator" if k in cfg.actuators else "solenoid_valve"
+                 for k in cfg.packs}
     rows: list[tuple[str, str, str, str, str]] = []
     for i in net.inertias:
         group = root[i.name]
@@ -96,6 +97,9 @@ def network_table(cfg: BenchConfig) -> str:
         how = f"torque of {inertia.torque}" if inertia.torque else "applied torques"
         lines.append(f"  sensors/torque_speed/{side}: speed of {at}, torque = {how}")
     for k in cfg.packs:
+        if k in cfg.actuators:
+            lines.append(f"  sensors/clamp_load/{k}: clamp load of clutch_actuator {k}")
+            continue
         lines.append(f"  sensors/pressure/{k}: piston pressure of solenoid_valve {k}")
         if k in truth.temperature:
             lines.append(f"  sensors/temperature/{k}: steel-plate temperature of {k}")
