@@ -28,7 +28,7 @@ REPO = Path(__file__).resolve().parents[1]
 SOURCE_ITEMS = ("setup.py", "setup.cfg", "package.xml", "resource", "clutch_twin", "launch",
                 "config", "README.md")
 ROS_MODULES = ("rclpy", "std_msgs", "sensor_msgs", "rosgraph_msgs", "std_srvs",
-               "diagnostic_msgs", "rcl_interfaces", "builtin_interfaces")
+               "diagnostic_msgs", "rcl_interfaces", "builtin_interfaces", "geometry_msgs")
 
 
 def _norm(name: str) -> str:

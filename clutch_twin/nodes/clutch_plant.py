@@ -116,10 +116,11 @@ class ClutchPlant(BenchNode):
         return own
 
     def _motor_at(self) -> str | None:
-        """The inertia the drive torque acts on (the drive's speed feedback joint), or None."""
+        """The inertia the drive torque acts on (the drive's speed feedback joint) when it is
+        not ``motor`` (the drive's default), else None (``internal/bench_info`` as before)."""
         bound = self.network.bindings().get("motor_torque", ())
         at = next((c.params["at"] for c in self.network.connections if c.name in bound), None)
-        return str(at) if at is not None else None
+        return str(at) if at not in (None, "motor") else None
 
     # ------------------------------------------------------------ callbacks
     def _on_clamp_force(self, raw: bytes) -> None:

@@ -62,8 +62,8 @@ Per node (``in`` = subscribed, ``out`` = published):
 ``internal/bench_info`` (diagnostic_msgs/DiagnosticStatus): ``name`` =
 ``bench_info``, ``hardware_id`` = ``clutch_plant``, values ``packs`` (comma
 separated), ``ratio.<k>`` (input/output speed ratio of pack ``k``) and
-``device_period`` [s] and, when the network binds a drive, ``motor_at`` (the
-inertia the drive torque acts on); the controller learns the pack ratios from
+``device_period`` [s] and, when the drive torque acts on an inertia other than
+``motor``, ``motor_at`` (that inertia, e.g. the dry rig's ``flywheel``); the controller learns the pack ratios from
 it, the drive its speed-feedback joint.
 
 QoS (values in :data:`clutch_twin.nodes.names.QOS`): every publisher of a
