@@ -16,6 +16,7 @@ PACKAGE = "clutch_twin"
 NODE_EXECUTABLES = [
     "solenoid_valve", "drive_motor", "clutch_plant", "powder_brake",
     "torque_speed_sensor", "pressure_sensor", "temperature_sensor",
+    "load_motor", "accelerometer",
     "controller", "recorder", "replayer", "bench_clock",
 ]
 

@@ -60,6 +60,7 @@ NODE_NAMES: tuple[str, ...] = (
     "solenoid_valve", "drive_motor", "clutch_plant", "powder_brake",
     "torque_speed_sensor", "pressure_sensor", "temperature_sensor",
     "controller", "recorder", "replayer", "bench_clock",
+    "load_motor", "accelerometer",
 )
 """Node names a params file may address (DESIGN §4)."""
 

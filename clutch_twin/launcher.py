@@ -109,7 +109,10 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
 
     config_path = Path(config).resolve()
     pf = load_params_file(config_path)
-    packs = pack_names(pf)
+    from clutch_twin.nodes.names import PACKLESS_BENCHES
+
+    packless = pf.common.get("bench") in PACKLESS_BENCHES
+    packs = [] if packless else pack_names(pf)
     if executables is None:
         names = ([s.executable for s in device_specs(pf.nodes)]
                  + (["controller"] if controller else []))
@@ -172,7 +175,11 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
         params[exe].update(values)
     if not specs:
         raise ConfigError(str(config_path), "<launch>", "nothing to launch")
-    if any(s.device for s in specs):
+    if any(s.device for s in specs) and packless:
+        from clutch_twin.bench.centrifugal import load_dyno_config
+
+        load_dyno_config(config_path)
+    elif any(s.device for s in specs):
         from clutch_twin.bench.config_model import bench_config
 
         bench_config(pf)

@@ -73,6 +73,8 @@
 
 /**/temperature_sensor:
   ros__parameters:
+    at: clutch                     # the IR reads the drum temperature of this element
+    label: drum                    # -> sensors/temperature/drum
     range_min: -60.0
     range_max: 380.0
     time_constant: 0.1

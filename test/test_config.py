@@ -181,7 +181,8 @@ def test_config_error_keeps_its_parts_and_pickles() -> None:
 def test_node_names_are_the_executables() -> None:
     assert set(NODE_NAMES) == {
         "solenoid_valve", "drive_motor", "clutch_plant", "powder_brake", "torque_speed_sensor",
-        "pressure_sensor", "temperature_sensor", "controller", "recorder", "replayer", "bench_clock"}
+        "pressure_sensor", "temperature_sensor", "controller", "recorder", "replayer", "bench_clock",
+        "load_motor", "accelerometer"}
 
 
 # ------------------------------------------------------------------ to_yaml

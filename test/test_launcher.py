@@ -118,6 +118,16 @@ def test_launch_plan_and_launch_file_start_only_the_devices_of_the_params_file(
     assert sorted(by_exe) == ["clutch_plant", "drive_motor"]
 
 
+def test_the_centrifugal_dyno_launches_its_own_devices_without_packs() -> None:
+    dyno = REPO / "config" / "centrifugal_dyno.yaml"
+    plan = launch_plan(dyno, REPO / "config" / "programs" / "judder_3.yaml")
+    assert plan.packs == []
+    assert [s.executable for s in plan.specs] == [
+        "drive_motor", "clutch_plant", "torque_speed_sensor", "temperature_sensor", "load_motor",
+        "accelerometer", "controller"]
+    assert {"load_motor", "accelerometer"} <= set(table.executables())
+
+
 def test_unknown_executable_is_refused_with_the_known_names() -> None:
     with pytest.raises(table.TableError, match="unknown node executable 'valve'.*solenoid_valve"):
         table.by_name("valve")

@@ -7,9 +7,11 @@ clutch -> drum -> torsional compliance -> load motor), the speed-controlled
 ``load_motor`` (channel ``load_torque``), the torque meter and tachometers
 (``torque_speed_sensor``: ``output_at`` is the load shaft), the IR thermometer on
 the drum (``temperature_sensor``) and the ``accelerometer.<name>`` sections.
-The common section has ``bench: centrifugal_dyno`` and no ``packs``.  ``load_motor`` and
-``accelerometer`` have no DDS node yet, so :func:`load_params` reads those two
-sections itself (``--set load_motor.torque_command=3`` works as for the others).
+The common section has ``bench: centrifugal_dyno`` and no ``packs`` (the DDS nodes take
+``packs`` as empty on this bench kind, :data:`clutch_twin.nodes.base.PACKLESS_BENCHES`).
+The same file runs over DDS (``clutch-twin launch``): nodes ``drive_motor``,
+``clutch_plant``, ``load_motor``, ``torque_speed_sensor`` (tachometers, torque meter),
+``temperature_sensor`` (IR, keys ``at``/``label``) and ``accelerometer``.
 
 Devices step at the device period (1 ms) in the order drive motor -> load motor
 -> plant (0.1 ms substeps) -> sensors -> accelerometers, with the program's
@@ -40,8 +42,7 @@ from ..bag.imu import encode_imu_block
 from ..bag.messages import (JointStateEncoder, encode_float64, encode_status, encode_temperature)
 from ..bag.topics import STATUS_LEVELS, centrifugal_topics, full_name
 from ..bag.writer import BagWriter
-from ..config import (ConfigError, ParamsFile, apply_overrides, build, parse_params,
-                      parse_yaml_scalar, read_yaml_file)
+from ..config import ConfigError, ParamsFile, apply_overrides, build, load_params_file
 from ..physics.accelerometer import Accelerometer, AccelerometerParams
 from ..physics.drivetrain import Drivetrain
 from ..physics.elements.shoe_clutch import ShoeClutchElement
@@ -82,6 +83,14 @@ class DynoTachometers:
 
 
 @dataclass
+class DynoThermometer:
+    """What the IR thermometer reads (``temperature_sensor``: ``at``, ``label``)."""
+
+    at: str = param("clutch", "-", "the element whose (drum) temperature it reads")
+    label: str = param("drum", "-", "its name: sensors/temperature/<label>", choices=("drum",))
+
+
+@dataclass
 class DynoConfig:
     """Validated parameters of the centrifugal dyno."""
 
@@ -95,63 +104,26 @@ class DynoConfig:
     torque_speed_sensor: TorqueSpeedSensorParams
     tachometers: DynoTachometers
     temperature_sensor: TemperatureSensorParams
+    thermometer: DynoThermometer
     accelerometers: dict[str, AccelerometerParams]
     controller: ControllerParams
     extra: dict[str, dict[str, Any]] = field(default_factory=dict)
     packs: list[str] = field(default_factory=list)
 
 
-#: params-file sections of this bench's devices that have no DDS node (yet): read here
+#: params-file sections of this bench's own devices (DDS nodes ``load_motor``, ``accelerometer``)
 EXTRA_SECTIONS = ("load_motor", "accelerometer")
 
 
-def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flat(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
-def _nested(flat: dict[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, v in flat.items():
-        *heads, last = key.split(".")
-        d = out
-        for h in heads:
-            d = d.setdefault(h, {})
-        d[last] = v
-    return out
-
-
 def load_params(path: str | Path) -> tuple[ParamsFile, dict[str, dict[str, Any]]]:
-    """The params file without, and the flat ``EXTRA_SECTIONS`` (``load_motor``, ``accelerometer``)."""
-    data = read_yaml_file(path)
-    extra: dict[str, dict[str, Any]] = {}
-    if isinstance(data, dict):
-        rest = {}
-        for key, sec in data.items():
-            name = key.rsplit("/", 1)[-1] if isinstance(key, str) else None
-            if name in EXTRA_SECTIONS and key in (name, f"/**/{name}", f"/bench/{name}"):
-                params = sec.get("ros__parameters") if isinstance(sec, dict) else None
-                if not isinstance(params, dict):
-                    raise ConfigError(str(path), key, "missing ros__parameters mapping")
-                extra[name] = _flat(params)
-            else:
-                rest[key] = sec
-        data = rest
-    return parse_params(data, str(path)), extra
+    """The params file, and its flat ``EXTRA_SECTIONS`` (``load_motor``, ``accelerometer``)."""
+    pf = load_params_file(path)
+    return pf, {name: dict(pf.nodes[name]) for name in EXTRA_SECTIONS if name in pf.nodes}
 
 
 def dyno_yaml(cfg: DynoConfig) -> str:
     """The effective configuration as one params file (what ``run`` stores beside the bag)."""
-    import yaml
-    text = cfg.params.to_yaml()
-    more = {f"/**/{name}": {"ros__parameters": _nested(values)}
-            for name, values in cfg.extra.items() if values}
-    return text + (yaml.safe_dump(more, sort_keys=False) if more else "")
+    return cfg.params.to_yaml()
 
 
 def is_centrifugal(path: str | Path) -> bool:
@@ -165,20 +137,7 @@ def is_centrifugal(path: str | Path) -> bool:
 
 def load_dyno_config(path: str | Path, overrides: Sequence[str] = ()) -> DynoConfig:
     """Load and validate a centrifugal-dyno params file (ConfigError naming file and key)."""
-    pf, extra = load_params(path)
-    rest = []
-    for item in overrides:
-        target, sep, raw = item.partition("=")
-        node, _, name = target.strip().partition(".")
-        if node in EXTRA_SECTIONS and sep:
-            values = extra.setdefault(node, {})
-            if name not in values:
-                raise ConfigError(pf.path, target.strip(), f"unknown parameter of {node} (known: "
-                                  f"{', '.join(sorted(values)) or 'none in this file'})")
-            values[name] = parse_yaml_scalar(raw.strip())
-        else:
-            rest.append(item)
-    overrides = rest
+    pf, _ = load_params(path)
     if overrides:
         pf = apply_overrides(pf, overrides)
         # a common key overridden through a node (--set drive_motor.record_accelerometers=false)
@@ -187,6 +146,7 @@ def load_dyno_config(path: str | Path, overrides: Sequence[str] = ()) -> DynoCon
                 if key in DynoCommon.__dataclass_fields__ and key in pf.common:
                     pf.common[key] = own.pop(key)
     file = pf.path
+    extra = {name: dict(pf.nodes[name]) for name in EXTRA_SECTIONS if name in pf.nodes}
     common = build(DynoCommon, pf.common, file=file, prefix="/**")
     if common.packs:
         raise ConfigError(file, "/**.packs", "the centrifugal dyno has no actuated packs")
@@ -211,6 +171,12 @@ def load_dyno_config(path: str | Path, overrides: Sequence[str] = ()) -> DynoCon
     if fr is None or fr.cls is not ShoeClutchElement:
         raise ConfigError(file, "torque_speed_sensor.clutch", f"{tachometers.clutch!r} is not a "
                           "shoe_clutch element of the network")
+    ir_own = dict(pf.nodes.get("temperature_sensor", {}))
+    ir_keys = {k: ir_own.pop(k) for k in list(ir_own) if k in DynoThermometer.__dataclass_fields__}
+    thermometer = build(DynoThermometer, ir_keys, file=file, prefix="temperature_sensor")
+    if network.friction(thermometer.at) is None:
+        raise ConfigError(file, "temperature_sensor.at", f"no friction element "
+                          f"{thermometer.at!r} in the network")
     acc_own = extra.get("accelerometer", {})
     groups: dict[str, dict[str, Any]] = {}
     for key, value in acc_own.items():
@@ -227,8 +193,9 @@ def load_dyno_config(path: str | Path, overrides: Sequence[str] = ()) -> DynoCon
         load_motor=build(LoadMotorParams, extra.get("load_motor", {}), file=file,
                          prefix="load_motor"),
         torque_speed_sensor=ts, tachometers=tachometers,
-        temperature_sensor=build(TemperatureSensorParams, pf.nodes.get("temperature_sensor", {}),
-                                 file=file, prefix="temperature_sensor"),
+        temperature_sensor=build(TemperatureSensorParams, ir_own, file=file,
+                                 prefix="temperature_sensor"),
+        thermometer=thermometer,
         accelerometers=accs,
         controller=build(ControllerParams, pf.nodes.get("controller", {}), file=file,
                          prefix="controller"),
@@ -256,6 +223,7 @@ class DynoDevices:
         self.torque_meter = torque_sensor(ts, "load_shaft", seed)
         self.ir = temperature_sensor(cfg.temperature_sensor, "temperature/drum", seed)
         self.clutch_name = tc.clutch
+        self.ir_at = cfg.thermometer.at
         self.accel = ({n: Accelerometer(p, n, seed) for n, p in cfg.accelerometers.items()}
                       if cfg.common.record_accelerometers else {})
         self.truth = self.plant.truth()
@@ -295,7 +263,7 @@ class DynoDevices:
             s.update(dt, tr.velocity[self.idx[k]])
         self.load_speed.update(dt, tr.velocity[self.idx["load"]])
         self.torque_meter.update(dt, tr.effort[self.idx["load"]])
-        self.ir.update(dt, tr.temperature[self.clutch_name])
+        self.ir.update(dt, tr.temperature[self.ir_at])
 
     def read(self) -> dict[str, float]:
         """One reading of the 1 kHz sensors."""

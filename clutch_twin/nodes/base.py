@@ -29,7 +29,7 @@ from clutch_twin.nodes.diagnostics import Diagnostics, Report
 from clutch_twin.nodes.lockstep import (
     DONE, JOIN, READY, Handshake, LockstepParams, counted_topic, handshake_topic, parse_message)
 from clutch_twin.nodes.names import (
-    ESTOP, ESTOP_LATCHED, HEARTBEAT, STATUS, TRUTH_JOINTS, command_range, command_topics)
+    BENCH_INFO, ESTOP, ESTOP_LATCHED, HEARTBEAT, PACKLESS_BENCHES, STATUS, TRUTH_JOINTS, command_range, command_topics)
 from clutch_twin.nodes.safety import EstopLatch, Watchdog
 from clutch_twin.nodes.schedule import PeriodSchedule
 from clutch_twin.nodes.status import device_status, status_fields
@@ -64,6 +64,9 @@ class BenchNode(Node):
             self.packs = check_packs(self.common.packs)
         except ValueError as exc:
             raise NodeParamError("packs", str(exc)) from None
+        bench = self._parameter_overrides.get("bench")
+        if bench is not None and bench.value in PACKLESS_BENCHES:
+            self.packs = []             # rcl cannot read an empty list: the bench kind says so
         self.period = self.common.device_period
         self.rejector = Rejector(self)
         self.estopped = False
@@ -273,14 +276,31 @@ class BenchNode(Node):
         """Keep ``self.speed`` [rad/s] at the velocity of ``joint`` in ``truth/joint_states``
         (the device's own encoder); bad buffers are rejected."""
         self.speed = 0.0
-        field = JointField(joint, "velocity")
+        self._speed_field = JointField(joint, "velocity")
+        self._speed_bound = True
 
         def on_truth(raw: bytes) -> None:
             try:
-                _, self.speed = field.read(raw)
+                _, self.speed = self._speed_field.read(raw)
             except (CdrError, KeyError) as exc:
-                self.rejector.reject(TRUTH_JOINTS, str(exc))
+                if self._speed_bound:
+                    self.rejector.reject(TRUTH_JOINTS, str(exc))
         self.subscribe(JointState, TRUTH_JOINTS, on_truth, LATEST_QOS, raw=True)
+
+    def follow_channel_speed(self, channel: str, joint: str) -> None:
+        """:meth:`follow_joint_speed` of the inertia the plant's ``internal/bench_info`` names
+        for ``channel`` (value ``at.<channel>``, e.g. ``at.motor_torque``); ``joint`` until
+        it arrives (truth without that joint is then ignored, not rejected)."""
+        self.follow_joint_speed(joint)
+        self._speed_bound = False
+
+        def on_info(msg: DiagnosticStatus) -> None:
+            values = {kv.key: kv.value for kv in msg.values}
+            at = values.get(f"at.{channel}") or joint
+            if at != self._speed_field.joint:
+                self._speed_field = JointField(at, "velocity")
+            self._speed_bound = True
+        self.subscribe(DiagnosticStatus, BENCH_INFO, on_info, qos("info"))
 
     def subscribe_command(self, topic: str, accept: Callable[[float], None] | None = None) -> Any:
         """Float64 command topic: values in :func:`command_range` go to ``accept`` (and feed

@@ -6,14 +6,16 @@ it (:func:`clutch_twin.bench.config_model.plant_config`): every parameter
 
 Holds the latest value of each internal input -- ``internal/clamp_force``
 (clamp force per pack [N]), ``internal/motor_torque`` [N·m] and
-``internal/brake_torque`` [N·m] (wiring doc) -- and, on a timer on its ROS
+``internal/brake_torque`` [N·m] (wiring doc), and on the centrifugal dyno
+``internal/load_torque`` [N·m] (the ``load_torque`` channel, :mod:`.load_motor`) -- and, on a timer on its ROS
 clock, advances the plant by every whole device period elapsed (physics
 substeps inside ``Drivetrain.step``; a late tick catches up every elapsed
 period and counts the overrun, wiring doc).  After each period it
 publishes ``truth/joint_states`` (sensor_msgs/JointState: ``motor``,
 one joint per network inertia, then one per clutch, velocity = slip,
 effort = friction torque, in the declared order) and, at 100 Hz, ``truth/temperature/<k>``
-(sensor_msgs/Temperature [°C]), stamped with the plant time.  At start it
+(sensor_msgs/Temperature [°C]; also of any other element with a temperature,
+e.g. the dyno's shoe clutch), stamped with the plant time.  At start it
 publishes ``internal/bench_info`` once, latched (packs, ratios, device
 period).  Until the bench starts (the first command or a status running,
 wiring doc) the plant holds its initial state.  Interlocks: plate
@@ -36,6 +38,7 @@ from clutch_twin.nodes.common import (
     BENCH_QOS, NodeParamError, run_node)
 from clutch_twin.nodes.wiring import (
     BENCH_INFO, BRAKE_TORQUE, CLAMP_FORCE, INFO_QOS, LATEST_QOS, MOTOR_TORQUE, TRUTH_JOINTS,
+    LOAD_TORQUE,
     BenchNode, JointField, JointStateDecoder, PeriodSchedule, bench_info_status, truth_temperature)
 from clutch_twin.bench.config_model import CommonParams, plant_config
 from clutch_twin.bench.network import check_bindings
@@ -48,6 +51,8 @@ from clutch_twin.physics.params import ParamError
 NODE_NAME = "clutch_plant"
 #: parameters rclpy itself declares
 _ROS_OWN = {"use_sim_time", "start_type_description_service"}
+#: common (``/**``) parameters of the centrifugal dyno (bench.centrifugal.DynoCommon), not the plant's
+_DYNO_COMMON = {"bench", "record_accelerometers"}
 TRUTH_TEMPERATURE_RATE = 100.0  # Hz (DESIGN §3)
 
 
@@ -75,12 +80,16 @@ class ClutchPlant(BenchNode):
         self.motor_torque = 0.0
         self.brake_torque = 0.0
         self.clamp_force = {k: 0.0 for k in self.packs}
+        # the dynamometer's load motor (internal/load_torque), if the network binds it
+        self.inputs: dict[str, float] | None = (
+            {"load_torque": 0.0} if "load_torque" in self.network.bindings() else None)
         self.schedule = PeriodSchedule(self.period)
         self._temp_every = max(1, int(round(1.0 / (TRUTH_TEMPERATURE_RATE * self.period))))
         self._truth_enc = JointStateEncoder(self.truth.names)
         self._truth_pub = self.create_publisher(JointState, TRUTH_JOINTS, BENCH_QOS)
+        heated = [*self.packs, *(k for k in self.truth.temperature if k not in self.packs)]
         self._temp_pubs = [(k, self.create_publisher(Temperature, truth_temperature(k),
-                                                     BENCH_QOS)) for k in self.packs]
+                                                     BENCH_QOS)) for k in heated]
         self._info_pub = self.create_publisher(DiagnosticStatus, BENCH_INFO, INFO_QOS)
         self.enable_trips()
         self._forces = JointStateDecoder()
@@ -89,19 +98,24 @@ class ClutchPlant(BenchNode):
         self.subscribe(JointState, CLAMP_FORCE, self._on_clamp_force, LATEST_QOS, raw=True)
         self.subscribe(JointState, MOTOR_TORQUE, self._on_motor_torque, LATEST_QOS, raw=True)
         self.subscribe(JointState, BRAKE_TORQUE, self._on_brake_torque, LATEST_QOS, raw=True)
+        if self.inputs is not None:
+            self._load = JointField("load", "effort")
+            self.subscribe(JointState, LOAD_TORQUE, self._on_load_torque, LATEST_QOS, raw=True)
         self.follow_commands([])
         self.host_estop_latch()
         self.subscribe_estop()
         self._info_pub.publish(bench_info_status(
             self.packs, {k: float(getattr(self.network.friction(k).params, "ratio", 1.0))
-                         for k in self.packs}, self.period, self.get_name()))
+                         for k in self.packs}, self.period, self.get_name(),
+            channels={c.params["input"]: c.params["at"] for c in self.network.connections
+                      if c.type == "torque"}))
         self._timer = self.period_timer(self._tick)
         self.announce(f"{self.plant.substeps} physics substeps per period")
 
     def _declare_plant_parameters(self) -> dict[str, Any]:
         """This node's own parameters from the params file, in file order (declared as given)."""
         skip = ({f.name for f in dataclasses.fields(CommonParams)}
-                | {f.name for f in dataclasses.fields(LockstepParams)} | _ROS_OWN)
+                | {f.name for f in dataclasses.fields(LockstepParams)} | _ROS_OWN | _DYNO_COMMON)
         own: dict[str, Any] = {}
         for name, p in self._parameter_overrides.items():
             if name in skip or name.startswith("qos_overrides.") or self.has_parameter(name):
@@ -141,6 +155,15 @@ class ClutchPlant(BenchNode):
         if self.rejector.accept(BRAKE_TORQUE, tb, 0.0):
             self.brake_torque = tb
 
+    def _on_load_torque(self, raw: bytes) -> None:
+        try:
+            _, tl = self._load.read(raw)
+        except (CdrError, KeyError) as exc:
+            self.rejector.reject(LOAD_TORQUE, str(exc))
+            return
+        if self.rejector.accept(LOAD_TORQUE, tl):
+            self.inputs["load_torque"] = tl
+
     def on_estop(self, active: bool) -> None:
         if active:
             self.motor_torque = 0.0
@@ -157,7 +180,7 @@ class ClutchPlant(BenchNode):
                 tm = self.motor_torque
                 if self.estopped and tm > 0.0:
                     tm = 0.0
-                plant.step(tm, self.brake_torque, forces)
+                plant.step(tm, self.brake_torque, forces, self.inputs)
                 self.truth = plant.truth()
             tr = self.truth
             publish(encode(stamp, tr.position, tr.velocity, tr.effort))

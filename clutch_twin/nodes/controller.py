@@ -3,7 +3,9 @@
 The core's :class:`~clutch_twin.programs.executor.ProgramExecutor` runs at
 ``rate`` on the node's ROS clock, on the MEASURED sensor topics only (the
 latest ``sensors/torque_speed/*``, ``sensors/pressure/<k>`` and
-``sensors/temperature/<k>``); the pack ratios come from the latched
+``sensors/temperature/<k>``; on a bench without packs, the centrifugal dyno, the drive and
+drum speeds of ``sensors/tachometers`` and the torque of ``sensors/torque_speed/load``, and
+``load_motor/torque_command`` is sent too); the pack ratios come from the latched
 ``internal/bench_info`` of the plant.  While a program runs, the command
 topics (``valve/<k>/command``, ``motor/speed_command``,
 ``brake/current_command``, ``motor/torque_limit`` once set) are published on
@@ -50,7 +52,8 @@ from clutch_twin.bench.config_model import ControllerParams
 from clutch_twin.nodes.common import (
     COMMAND_QOS, STATUS_QOS, NodeParamError, declare_dataclass_parameters, qos, run_node)
 from clutch_twin.nodes.wiring import (
-    BENCH_INFO, BRAKE_COMMAND, HEARTBEAT, INFO_QOS, LATEST_QOS, SHAFT_TOPICS, SPEED_COMMAND, STATUS,
+    BENCH_INFO, BRAKE_COMMAND, HEARTBEAT, INFO_QOS, LATEST_QOS, LOAD_SHAFT, LOAD_TORQUE_COMMAND,
+    SHAFT_TOPICS, TACHOMETERS, SPEED_COMMAND, STATUS,
     STATUS_SUB_QOS, TORQUE_LIMIT, BenchInfo, BenchNode, JointStateDecoder, parse_bench_info,
     PeriodSchedule, program_status, sensor_pressure, sensor_temperature, status_fields,
     valve_command)
@@ -90,9 +93,17 @@ class Controller(BenchNode):
         self._cmd_pubs = {t: self.create_publisher(Float64, t, COMMAND_QOS)
                           for t in self._command_values(self._initial_commands())}
         self._cmd_pubs[TORQUE_LIMIT] = self.create_publisher(Float64, TORQUE_LIMIT, COMMAND_QOS)
+        if not self.packs:      # the centrifugal dyno: its load motor, tachometers, torque meter
+            self._tach_decoder = JointStateDecoder()
+            self._cmd_pubs[LOAD_TORQUE_COMMAND] = self.create_publisher(
+                Float64, LOAD_TORQUE_COMMAND, COMMAND_QOS)
+            self.subscribe(JointState, TACHOMETERS, self._on_tachometers, LATEST_QOS, raw=True)
+            self.subscribe(JointState, LOAD_SHAFT, self._shaft_handler("output", LOAD_SHAFT,
+                                                                       speed=False),
+                           LATEST_QOS, raw=True)
         self._status_pub = self.create_publisher(DiagnosticStatus, STATUS, STATUS_QOS)
         self.subscribe(DiagnosticStatus, BENCH_INFO, self._on_bench_info, INFO_QOS)
-        for side, topic in SHAFT_TOPICS.items():
+        for side, topic in SHAFT_TOPICS.items() if self.packs else ():
             self.subscribe(JointState, topic, self._shaft_handler(side, topic), LATEST_QOS,
                            raw=True)
         for k in self.packs:
@@ -196,7 +207,19 @@ class Controller(BenchNode):
                 f"{k} {r:g}" for k, r in info.ratios.items()))
         self.bench = info
 
-    def _shaft_handler(self, side: str, topic: str) -> Any:
+    def _on_tachometers(self, raw: bytes) -> None:
+        """The dyno: the program sees the drive tachometer as input, the drum's as output
+        speed (as in-process, :mod:`clutch_twin.bench.centrifugal`)."""
+        try:
+            _, names, _, vel, _ = self._tach_decoder.decode(raw)
+            w_in, w_out = vel[names.index("drive")], vel[names.index("drum")]
+        except (CdrError, ValueError, IndexError) as exc:
+            self.rejector.reject(TACHOMETERS, str(exc))
+            return
+        if self.rejector.accept(TACHOMETERS, w_in) and self.rejector.accept(TACHOMETERS, w_out):
+            self.speed["input"], self.speed["output"] = w_in, w_out
+
+    def _shaft_handler(self, side: str, topic: str, speed: bool = True) -> Any:
         decoder = JointStateDecoder()
 
         def on_msg(raw: bytes) -> None:
@@ -210,7 +233,8 @@ class Controller(BenchNode):
                 return
             w, q = vel[0], eff[0]
             if self.rejector.accept(topic, w) and self.rejector.accept(topic, q):
-                self.speed[side] = w
+                if speed:
+                    self.speed[side] = w
                 self.torque[side] = q
         return on_msg
 
@@ -345,6 +369,8 @@ class Controller(BenchNode):
         values[BRAKE_COMMAND] = cmds.brake_current
         if cmds.motor_torque_limit is not None:
             values[TORQUE_LIMIT] = cmds.motor_torque_limit
+        if cmds.load_motor_torque is not None and LOAD_TORQUE_COMMAND in self._cmd_pubs:
+            values[LOAD_TORQUE_COMMAND] = cmds.load_motor_torque
         return values
 
     def _publish_status(self) -> None:

@@ -2,7 +2,8 @@
 
 Subscribes ``motor/speed_command`` [rad/s], ``motor/torque_limit`` [N·m]
 (std_msgs/Float64), ``estop`` and ``truth/joint_states``, whose ``motor``
-joint velocity is the drive's own speed feedback (its encoder).  Every device
+joint velocity (the inertia ``internal/bench_info`` names as ``at.motor_torque``, e.g. ``drive``
+on the centrifugal dyno) is the drive's own speed feedback (its encoder).  Every device
 period it steps the drive model and, once per tick, publishes the torque on
 its rotor as ``internal/motor_torque`` (sensor_msgs/JointState, one joint
 ``motor``, effort [N·m]) for the plant; on ``estop`` it goes to
@@ -45,7 +46,7 @@ class DriveMotorNode(BenchNode):
         self.subscribe_command(TORQUE_LIMIT, self._on_torque_limit)
         self.follow_commands([SPEED_COMMAND, TORQUE_LIMIT], watchdog=True)
         self.subscribe_estop()
-        self.follow_joint_speed("motor")
+        self.follow_channel_speed("motor_torque", "motor")
         self._timer = self.period_timer(self._tick)
         self.announce(f"{self.params.motor_type} drive")
 

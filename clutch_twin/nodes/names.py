@@ -14,6 +14,7 @@ from typing import Sequence
 __all__ = [
     "BENCH_INFO", "BRAKE_COMMAND", "BRAKE_TORQUE", "CLAMP_FORCE", "DIAGNOSTICS",
     "DIAGNOSTICS_TYPE", "ESTOP", "ESTOP_LATCHED", "HEARTBEAT", "HEARTBEAT_TYPE",
+    "LOAD_SHAFT", "LOAD_TORQUE", "PACKLESS_BENCHES", "LOAD_TORQUE_COMMAND", "TACHOMETERS", "sensor_acceleration",
     "MOTOR_TORQUE", "QOS", "QosSpec", "SHAFT_JOINTS", "SHAFT_TOPICS", "SPEED_COMMAND",
     "STATUS", "TORQUE_LIMIT", "TRUTH_JOINTS", "command_range", "command_topics",
     "sensor_pressure", "sensor_temperature", "truth_pressure", "truth_temperature",
@@ -39,6 +40,14 @@ TORQUE_LIMIT = "motor/torque_limit"
 BRAKE_COMMAND = "brake/current_command"
 SHAFT_TOPICS = {"input": "sensors/torque_speed/input", "output": "sensors/torque_speed/output"}
 SHAFT_JOINTS = {"input": "input_shaft", "output": "output_shaft"}
+#: Bench kinds (common parameter ``bench``) without actuated packs: their nodes take
+#: ``packs`` as empty (a params file cannot give rcl an empty list).
+PACKLESS_BENCHES = frozenset({"centrifugal_dyno"})
+# the centrifugal-clutch dynamometer (bench/centrifugal.py, nodes load_motor, accelerometer)
+LOAD_TORQUE = "internal/load_torque"
+LOAD_TORQUE_COMMAND = "load_motor/torque_command"
+TACHOMETERS = "sensors/tachometers"
+LOAD_SHAFT = "sensors/torque_speed/load"
 #: Health of every node (absolute, as rqt_robot_monitor and Foxglove expect it).
 DIAGNOSTICS = "/diagnostics"
 DIAGNOSTICS_TYPE = "diagnostic_msgs/msg/DiagnosticArray"
@@ -64,6 +73,10 @@ def sensor_temperature(k: str) -> str:
     return f"sensors/temperature/{k}"
 
 
+def sensor_acceleration(name: str) -> str:
+    return f"sensors/acceleration/{name}"
+
+
 def command_topics(packs: Sequence[str]) -> list[str]:
     """Every command topic a controller sends, estop excluded."""
     return [*(valve_command(k) for k in packs), SPEED_COMMAND, TORQUE_LIMIT, BRAKE_COMMAND]
@@ -73,12 +86,12 @@ def command_range(topic: str) -> tuple[float | None, float | None]:
     """Accepted ``(lo, hi)`` of a command topic: what a valid shift program may send.
 
     Valve 0..1 [-]; drive speed any finite value [rad/s] (the drive clips it to
-    its own range, as in the in-process bench); torque limit [N·m] and brake
+    its own range, as in the in-process bench); torque limit [N·m], load-motor torque [N·m] and brake
     current [A] >= 0 (the brake clips to its rated current).
     """
     if topic.startswith("valve/"):
         return 0.0, 1.0
-    if topic in (TORQUE_LIMIT, BRAKE_COMMAND):
+    if topic in (TORQUE_LIMIT, BRAKE_COMMAND, LOAD_TORQUE_COMMAND):
         return 0.0, None
     if topic == SPEED_COMMAND:
         return None, None

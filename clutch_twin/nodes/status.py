@@ -44,11 +44,14 @@ class BenchInfo:
 
 
 def bench_info_status(packs: Sequence[str], ratios: Mapping[str, float], device_period: float,
-                      hardware_id: str = "clutch_plant") -> bytes:
-    """Serialized ``internal/bench_info`` (see the module doc)."""
+                      hardware_id: str = "clutch_plant",
+                      channels: Mapping[str, str] | None = None) -> bytes:
+    """Serialized ``internal/bench_info`` (see the module doc); ``channels``: device input
+    channel -> the inertia it acts on (values ``at.<channel>``, e.g. ``at.motor_torque``)."""
     values = {"packs": ",".join(packs)}
     values.update({f"ratio.{k}": repr(float(ratios[k])) for k in packs})
     values["device_period"] = repr(float(device_period))
+    values.update({f"at.{ch}": at for ch, at in (channels or {}).items()})
     return encode_status("bench_info", STATUS_LEVELS["OK"], "", hardware_id, values)
 
 
@@ -57,7 +60,8 @@ def parse_bench_info(msg: Any) -> BenchInfo:
     values = {kv.key: kv.value for kv in msg.values}
     if "packs" not in values:
         raise ValueError(f"{BENCH_INFO}: no value 'packs'")
-    packs = tuple(check_packs([p for p in values["packs"].split(",") if p]))
+    names = [p for p in values["packs"].split(",") if p]
+    packs = tuple(check_packs(names)) if names else ()     # a bench without packs (the dyno)
     ratios = {}
     for k in packs:
         key = f"ratio.{k}"

@@ -115,6 +115,12 @@ NODES: tuple[NodeSpec, ...] = (
           "piston-line pressure sensor of every pack: sensors/pressure/<k>"),
     _spec("temperature_sensor", "device",
           "infrared steel-plate temperature sensor of every pack: sensors/temperature/<k>"),
+    _spec("load_motor", "device",
+          "dynamometer load motor (centrifugal dyno): load_motor/torque_command in, load "
+          "torque to the plant"),
+    _spec("accelerometer", "device",
+          "housing accelerometers (centrifugal dyno): sensors/acceleration/<name> "
+          "(sensor_msgs/Imu)"),
     _spec("controller", "controller",
           "executes a shift program: the command topics and controller/status"),
     _spec("recorder", "recorder",

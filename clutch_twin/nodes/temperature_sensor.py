@@ -5,7 +5,10 @@ sensor channel (``dt`` from the stamps); a timer at ``rate`` on the node's
 ROS clock publishes one reading per pack that has reported as
 ``sensors/temperature/<k>`` (sensor_msgs/Temperature [°C]), stamped with the
 node clock.  Channels and noise seeds are those of the in-process bench (run
-seed 0).  Parameters: ``/**`` common ones and
+seed 0).  The centrifugal dyno's IR thermometer (the section has ``at``: the element whose
+temperature it reads, e.g. ``clutch``; ``label``: its name, default ``drum``) is one
+more channel: ``truth/temperature/<at>`` in, ``sensors/temperature/<label>`` out, seeded
+``temperature/<label>`` as in-process.  Parameters: ``/**`` common ones and
 :class:`~clutch_twin.physics.sensors.TemperatureSensorParams`.
 """
 from __future__ import annotations
@@ -33,14 +36,18 @@ class TemperatureSensor(BenchNode):
         super().__init__(NODE_NAME, **node_kwargs)
         self.params: TemperatureSensorParams = declare_dataclass_parameters(
             self, TemperatureSensorParams)
+        channels = {k: k for k in self.packs}           # sensor label -> truth element
+        if "at" in self._parameter_overrides:           # the dyno's IR on the drum
+            at = self.declare_parameter("at", "clutch").value
+            channels[self.declare_parameter("label", "drum").value] = at
         self.sensors = {k: temperature_sensor(self.params, f"temperature/{k}", SEED)
-                        for k in self.packs}
-        self.published = {k: 0 for k in self.packs}
+                        for k in channels}
+        self.published = {k: 0 for k in channels}
         self._pubs = {k: self.create_publisher(Temperature, sensor_temperature(k), BENCH_QOS)
-                      for k in self.packs}
-        for k in self.packs:
-            self.subscribe(Temperature, truth_temperature(k), self._handler(k), SAMPLES_QOS,
-                           raw=True)
+                      for k in channels}
+        for k, element in channels.items():
+            self.subscribe(Temperature, truth_temperature(element), self._handler(k, element),
+                           SAMPLES_QOS, raw=True)
         if self.lockstep is None:
             self._timer = self.timer(1.0 / self.params.rate, self._tick)
         else:   # lockstep: readings in the handshake, every `every`-th device period
@@ -49,10 +56,10 @@ class TemperatureSensor(BenchNode):
             self._timer = self.period_timer(self._lockstep_tick)
         self.announce(f"{self.params.rate:g} Hz")
 
-    def _handler(self, k: str) -> Callable[[bytes], None]:
+    def _handler(self, k: str, element: str) -> Callable[[bytes], None]:
         sensor = self.sensors[k]
         clock = StampClock(self.params.rate, self.period)
-        topic = truth_temperature(k)
+        topic = truth_temperature(element)
 
         def on_truth(raw: bytes) -> None:
             try:

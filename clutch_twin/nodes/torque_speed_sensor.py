@@ -8,6 +8,11 @@ reading per shaft: ``sensors/torque_speed/input`` and ``.../output``
 (sensor_msgs/JointState, one joint ``input_shaft`` / ``output_shaft``,
 velocity [rad/s], effort [N·m], no position), stamped with the truth stamp.
 Channels and noise seeds are those of the in-process bench (run seed 0).
+On the centrifugal dyno (the section has ``drive_at``; :mod:`clutch_twin.bench.centrifugal`)
+it is the dyno's tachometers and torque meter instead, as in-process:
+``sensors/tachometers`` (joints ``drive``, ``spider``, ``drum``: the speeds of
+``drive_at``, ``spider_at``, ``drum_at``) and ``sensors/torque_speed/load`` (joint
+``load``: speed and torque of ``output_at``).
 Parameters: ``/**`` common ones and
 :class:`~clutch_twin.physics.sensors.TorqueSpeedSensorParams`.
 """
@@ -20,11 +25,13 @@ from sensor_msgs.msg import JointState
 from clutch_twin.bag.messages import CdrError, JointStateEncoder
 from clutch_twin.nodes.common import BENCH_QOS, declare_dataclass_parameters, run_node
 from clutch_twin.nodes.wiring import (
-    SAMPLES_QOS, SHAFT_JOINTS, SHAFT_TOPICS, TRUTH_JOINTS, BenchNode, JointStateDecoder, StampClock)
+    LOAD_SHAFT, SAMPLES_QOS, SHAFT_JOINTS, SHAFT_TOPICS, TACHOMETERS, TRUTH_JOINTS, BenchNode, JointStateDecoder, StampClock)
 from clutch_twin.physics.sensors import TorqueSpeedSensorParams, speed_sensor, torque_sensor
 
 NODE_NAME = "torque_speed_sensor"
 SEED = 0
+#: the centrifugal dyno's tachometers (``sensors/tachometers`` joints), each on ``<name>_at``
+DYNO_TACHOMETERS = ("drive", "spider", "drum")
 
 
 class TorqueSpeedSensor(BenchNode):
@@ -38,6 +45,9 @@ class TorqueSpeedSensor(BenchNode):
             self, TorqueSpeedSensorParams)
         p = self.params
         self.shafts = {}
+        if "drive_at" in self._parameter_overrides:
+            self._init_dyno(p)
+            return
         # the network inertia each sensor sits on (``input_at``/``output_at``, as in-process);
         # the published joint keeps the side's name (``input_shaft``/``output_shaft``)
         self._at = {"input": p.input_at, "output": p.output_at}
@@ -52,6 +62,53 @@ class TorqueSpeedSensor(BenchNode):
         self._index: list[tuple[Any, ...]] = []
         self.subscribe(JointState, TRUTH_JOINTS, self._on_truth, SAMPLES_QOS, raw=True)
         self.announce(f"{self.params.rate:g} Hz")
+
+    def _init_dyno(self, p: TorqueSpeedSensorParams) -> None:
+        at = {k: self.declare_parameter(f"{k}_at", k).value for k in DYNO_TACHOMETERS}
+        self.declare_parameter("clutch", "clutch")
+        self._tach = [(at[k], speed_sensor(p, f"tachometer/{k}", SEED)) for k in DYNO_TACHOMETERS]
+        self._load = (p.output_at, speed_sensor(p, "load_shaft", SEED),
+                      torque_sensor(p, "load_shaft", SEED))
+        self._tach_enc = JointStateEncoder(list(DYNO_TACHOMETERS))
+        self._load_enc = JointStateEncoder(["load"])
+        self._tach_pub = self.create_publisher(JointState, TACHOMETERS, BENCH_QOS)
+        self._load_pub = self.create_publisher(JointState, LOAD_SHAFT, BENCH_QOS)
+        self.clock = StampClock(p.rate, self.period)
+        self.published = 0
+        self._decoder = JointStateDecoder()
+        self._names = None
+        self._cols: list[int] = []
+        self.subscribe(JointState, TRUTH_JOINTS, self._on_dyno_truth, SAMPLES_QOS, raw=True)
+        self.announce(f"{p.rate:g} Hz, dyno tachometers and torque meter")
+
+    def _on_dyno_truth(self, raw: bytes) -> None:
+        try:
+            stamp, names, _, vel, eff = self._decoder.decode(raw)
+            if names is not self._names:
+                joints = [j for j, _ in self._tach] + [self._load[0]]
+                missing = [j for j in joints if j not in names]
+                if missing:
+                    raise KeyError(f"no joint {', '.join(missing)} in {list(names)}")
+                self._names, self._cols = names, [names.index(j) for j in joints]
+        except (CdrError, KeyError) as exc:
+            self.rejector.reject(TRUTH_JOINTS, str(exc))
+            return
+        dt = self.clock.dt(stamp)
+        if dt is None:
+            self.rejector.reject(TRUTH_JOINTS, f"stamp {stamp} ns is not after the previous one")
+            return
+        cols = self._cols
+        for (_, sensor), i in zip(self._tach, cols):
+            sensor.update(dt, vel[i])
+        _, speed, torque = self._load
+        speed.update(dt, vel[cols[-1]])
+        torque.update(dt, eff[cols[-1]])
+        if self.clock.due(stamp):
+            self._tach_pub.publish(self._tach_enc.encode(
+                stamp, (), [sensor.read() for _, sensor in self._tach], ()))
+            self._load_pub.publish(self._load_enc.encode(stamp, (), (speed.read(),),
+                                                         (torque.read(),)))
+            self.published += 1
 
     def _bind(self, names: tuple[str, ...]) -> None:
         missing = [j for j in self._at.values() if j not in names]

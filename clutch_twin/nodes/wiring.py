@@ -158,8 +158,9 @@ from clutch_twin.nodes.cdr import JointField, JointStateDecoder
 from clutch_twin.nodes.common import qos
 from clutch_twin.nodes.names import (
     BENCH_INFO, BRAKE_COMMAND, BRAKE_TORQUE, CLAMP_FORCE, DIAGNOSTICS, ESTOP, ESTOP_LATCHED,
-    HEARTBEAT, MOTOR_TORQUE, SHAFT_JOINTS, SHAFT_TOPICS, SPEED_COMMAND, STATUS, TORQUE_LIMIT,
-    TRUTH_JOINTS, command_range, command_topics, sensor_pressure, sensor_temperature,
+    HEARTBEAT, LOAD_SHAFT, LOAD_TORQUE, LOAD_TORQUE_COMMAND, MOTOR_TORQUE, SHAFT_JOINTS, SHAFT_TOPICS, SPEED_COMMAND, STATUS, TORQUE_LIMIT,
+    TACHOMETERS, TRUTH_JOINTS, command_range, command_topics, sensor_acceleration,
+    sensor_pressure, sensor_temperature,
     truth_pressure, truth_temperature, valve_command)
 from clutch_twin.nodes.safety import EstopLatch, Watchdog
 from clutch_twin.nodes.schedule import Overruns, PeriodSchedule, StampClock
@@ -168,7 +169,8 @@ from clutch_twin.nodes.status import (
 
 __all__ = [
     "BENCH_INFO", "BRAKE_COMMAND", "BRAKE_TORQUE", "CLAMP_FORCE", "DIAGNOSTICS", "ESTOP",
-    "ESTOP_LATCHED", "HEARTBEAT", "INFO_QOS", "LATEST_QOS", "MOTOR_TORQUE", "SAMPLES_QOS",
+    "ESTOP_LATCHED", "HEARTBEAT", "INFO_QOS", "LOAD_SHAFT", "LOAD_TORQUE", "LOAD_TORQUE_COMMAND",
+    "TACHOMETERS", "sensor_acceleration", "LATEST_QOS", "MOTOR_TORQUE", "SAMPLES_QOS",
     "SHAFT_JOINTS", "SHAFT_TOPICS", "SPEED_COMMAND", "STATUS", "STATUS_SUB_QOS", "TORQUE_LIMIT",
     "TRUTH_JOINTS", "BenchInfo", "BenchNode", "EstopLatch", "JointField", "JointStateDecoder",
     "Overruns", "PeriodSchedule", "StampClock", "Watchdog", "bench_info_status",
