@@ -10,6 +10,7 @@ Wall and CPU (process) times are both printed: the machine may be shared.
 from __future__ import annotations
 
 import argparse
+import os
 import re
 import sys
 import tempfile
@@ -40,6 +41,7 @@ def main_() -> None:
     text = (REPO / "config" / "programs" / "judder_3.yaml").read_text()
     one = tmp / "judder_1.yaml"
     one.write_text(re.sub(r"repeat: 3", "repeat: 1", text).replace("name: judder_3", "name: judder_1"))
+    print("load average (1, 5, 15 min) at start: " + ", ".join(f"{x:.1f}" for x in os.getloadavg()))
     cfg = load_dyno_config(CONFIG)
     res, wall, cpu = timed(lambda: run_dyno(cfg, load_program(one, []), tmp / "one"))
     sim = res["duration"]
@@ -57,6 +59,8 @@ def main_() -> None:
     (tmp / "hundred" / "clutch_twin_config.yaml").write_text(dyno_yaml(cfg))
     rc, wall, cpu = timed(lambda: main(["analyze", "judder", str(tmp / "hundred"), "--json"]))
     print(f"analyze judder on the 100-cycle bag: {wall:.1f} s wall / {cpu:.1f} s CPU (exit {rc})",
+          file=sys.stderr)
+    print("load average (1, 5, 15 min) at the end: " + ", ".join(f"{x:.1f}" for x in os.getloadavg()),
           file=sys.stderr)
 
 

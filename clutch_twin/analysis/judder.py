@@ -32,6 +32,7 @@ import argparse
 import dataclasses
 import json
 import math
+import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -55,6 +56,7 @@ JOINT_TOPIC = "truth/joint_states"
 METER_TOPIC = "sensors/torque_speed/load"
 IR_TOPIC = "sensors/temperature/drum"
 ACCEL_PREFIX = "sensors/acceleration/"
+STATUS_TOPIC = "controller/status"
 CONFIG_FILE = "clutch_twin_config.yaml"
 _REPO = Path(__file__).resolve().parents[2]
 
@@ -119,6 +121,8 @@ class Signals:
     torque: np.ndarray
     accel: dict[str, tuple[np.ndarray, np.ndarray]]
     ir: tuple[np.ndarray, np.ndarray] | None
+    #: ``controller/status``: (times [s] on the truth time base, step names), if recorded
+    steps: tuple[np.ndarray, list[str]] | None = None
 
 
 @dataclass
@@ -226,6 +230,9 @@ def load_signals(bag: Path, joints: Mapping[str, str], torque_source: str) -> Si
     ir = find(IR_TOPIC)
     if ir is not None:
         wanted.append(ir)
+    status = find(STATUS_TOPIC)
+    if status is not None:
+        wanted.append(status)
     data = read_topics(bag, wanted)
     js = data[jt]
     try:
@@ -252,7 +259,38 @@ def load_signals(bag: Path, joints: Mapping[str, str], torque_source: str) -> Si
     irs = None
     if ir is not None:
         irs = (data[ir].t - t0, np.asarray(data[ir].fields["temperature"], float))
-    return Signals(t, drive, spider, drum, slip, torque, acc, irs)
+    steps = None
+    if status is not None and len(data[status].t):
+        st = data[status]
+        steps = (st.t - t0, [str(m.get("values", {}).get("step_name", ""))
+                             for m in st.fields["messages"]])
+    return Signals(t, drive, spider, drum, slip, torque, acc, irs, steps)
+
+
+_BLOCK_RE = re.compile(r"\[[^\[\]]+ (?P<i>\d+)/(?P<n>\d+)\]")
+
+
+def cycle_numbers(sig: Signals, starts: list[float]) -> list[int]:
+    """Program cycle of each engagement starting at ``starts`` [s], from the step in force then
+    (``controller/status``): the repetition of the ``repeat`` blocks in its name
+    (``... [cycle i/N]``; nested blocks count through: ``[unit 2/10] [cycle 3/10]`` is 13);
+    1, 2, ... when the bag has no such steps.  With ``log_every`` the bag holds cycles
+    1, 4, 8, ... only, and they are reported under those numbers."""
+    seq = list(range(1, len(starts) + 1))
+    if sig.steps is None:
+        return seq
+    times, names = sig.steps
+    out = []
+    for t in starts:
+        k = int(np.searchsorted(times, t + 1e-9, side="right")) - 1
+        blocks = _BLOCK_RE.findall(names[k]) if k >= 0 else []
+        if not blocks:
+            return seq
+        number = 0
+        for i, n in blocks:
+            number = number * int(n) + int(i) - 1
+        out.append(number + 1)
+    return out if len(set(out)) == len(out) else seq
 
 
 # ----------------------------------------------------------------- analysis
@@ -367,7 +405,8 @@ def analyze_bag(bag: Path, opts: argparse.Namespace) -> tuple[Context, list[Cycl
         raise JudderError(f"{bag}: no engagement cycle (clutch torque never above "
                           f"{opts.threshold:g} N*m)")
     results, traces = [], []
-    for n, (a, b) in enumerate(cycles, start=1):
+    numbers = cycle_numbers(sig, [float(sig.t[a]) for a, _ in cycles])
+    for n, (a, b) in zip(numbers, cycles):
         r, tr = analyze_cycle(ctx, sig, a, b, n, opts)
         results.append(r)
         traces.append(tr)

@@ -25,7 +25,10 @@ friction torque), ``truth/temperature/<clutch>`` (drum), ``sensors/tachometers``
 (JointState drive/spider/drum speeds), ``sensors/torque_speed/load`` (load speed,
 torque meter), ``sensors/temperature/drum`` (IR), ``sensors/acceleration/<name>``
 (Imu at 5120 Hz, unless ``record_accelerometers`` is false), ``motor/speed_command``,
-``load_motor/torque_command``, ``controller/status``.
+``load_motor/torque_command``, ``controller/status``.  A repeat block's ``log_every``
+(:mod:`clutch_twin.programs.schema`): during the steps of unlogged cycles only the commands
+and ``controller/status`` are written, no truth, sensor or accelerometer sample (the
+models run on as ever).
 """
 from __future__ import annotations
 
@@ -302,6 +305,21 @@ def run_dyno(cfg: DynoConfig, program: Program, out: Path | str | None, *, stora
     rec = _DynoRecording(writer, dev, cfg.common.record_accelerometers) if writer else None
     n = 0
     stats = {"max_drum_temperature": dev.truth.temperature[dev.clutch_name]}
+    steps = program.steps
+    logging = True          # the step in force logs (a repeat block's log_every)
+    windows = [[0.0, math.inf]]     # logged time spans [s]: accelerometer samples come in batches
+
+    def kept(samples: dict[str, tuple[np.ndarray, np.ndarray]]
+             ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        if len(windows) == 1 and windows[0][1] == math.inf:
+            return samples
+        out = {}
+        for name, (ts, xs) in samples.items():
+            keep = np.zeros(len(ts), bool)
+            for a, b in windows:
+                keep |= (ts > a - 1e-9) & (ts <= b + 1e-9)
+            out[name] = (ts[keep], xs[keep])
+        return out
     try:
         ex.start(0.0)
         cmds = ex.update(dev.measurements())
@@ -319,6 +337,14 @@ def run_dyno(cfg: DynoConfig, program: Program, out: Path | str | None, *, stora
                 if ex.status_changed or n % status_every == 0:
                     st = ex.status
                     rec.status(stamp, st.program, st.state, st.step_index, st.step_name, st.reason)
+                    i = st.step_index
+                    now = steps[i].log if 0 <= i < len(steps) else True
+                    if now != logging:
+                        if now:
+                            windows.append([dev.t, math.inf])
+                        else:
+                            windows[-1][1] = dev.t
+                        logging = now
             if ex.finished or n >= max_steps:
                 break
             samples = dev.step(cmds)
@@ -331,11 +357,13 @@ def run_dyno(cfg: DynoConfig, program: Program, out: Path | str | None, *, stora
             temp = tr.temperature[dev.clutch_name]
             if temp > stats["max_drum_temperature"]:
                 stats["max_drum_temperature"] = temp
-            if rec is not None:
-                rec.period(int(round(tr.t * NS)), tr, dev.readings, samples, n % fast_every == 0,
-                           n % tt_every == 0, n % ir_every == 0)
+            if rec is not None and logging:
+                rec.period(int(round(tr.t * NS)), tr, dev.readings, kept(samples),
+                           n % fast_every == 0, n % tt_every == 0, n % ir_every == 0)
+            elif rec is not None and samples and any(len(ts) for ts, _ in samples.values()):
+                rec.samples(kept(samples))
         if rec is not None:
-            rec.samples({name: a.flush() for name, a in dev.accel.items()})
+            rec.samples(kept({name: a.flush() for name, a in dev.accel.items()}))
             rec.flush()
             writer.close()
     except BaseException:

@@ -11,7 +11,8 @@ stamp difference), the speeds and angles of ``spider_at`` and ``drive_at``.
 Rate over DDS: the models produce their samples at ``sample_rate`` (the study's
 5120 Hz, as in-process) in batches of 50 device periods; each sample is
 published as one ``sensors/acceleration/<name>`` message (sensor_msgs/Imu,
-``linear_acceleration.z``, frame ``<name>``, stamped with the sample time), so
+``linear_acceleration.z``, frame ``<name>``, stamped with the sample time; QoS ``burst``,
+reliable keep-last 1000, so that no sample of a batch is overwritten before it is sent), so
 the topic carries the full rate in bursts of about 256 messages every 50 ms of
 bench time (README "Centrifugal dyno over DDS" gives the rate measured in the
 bag).  With the common ``record_accelerometers: false`` the node publishes
@@ -29,13 +30,14 @@ from sensor_msgs.msg import Imu, JointState
 
 from clutch_twin.bag.imu import encode_imu_block
 from clutch_twin.bag.messages import CdrError
-from clutch_twin.nodes.common import (
-    BENCH_QOS, NodeParamError, declare_dataclass_parameters, run_node)
+from clutch_twin.nodes.common import NodeParamError, declare_dataclass_parameters, qos, run_node
 from clutch_twin.nodes.wiring import (
     SAMPLES_QOS, TRUTH_JOINTS, BenchNode, JointStateDecoder, StampClock, sensor_acceleration)
 from clutch_twin.physics.accelerometer import Accelerometer, AccelerometerParams
 
 NODE_NAME = "accelerometer"
+#: keep-last 1000: a whole batch (50 periods, ~256 samples per sensor) fits the writer history
+BURST_QOS = qos("burst")
 SEED = 0
 NS = 1_000_000_000
 #: node parameters besides the sensors: name -> default
@@ -63,7 +65,7 @@ class AccelerometerNode(BenchNode):
             except ValueError as exc:
                 raise NodeParamError(name, str(exc)) from None
             self.sensors[name] = (model, self.create_publisher(Imu, sensor_acceleration(name),
-                                                                BENCH_QOS))
+                                                                BURST_QOS))
         self._joints = (own["drum_at"], own["spider_at"], own["drive_at"])
         self.clock = StampClock(1.0 / self.period, self.period)
         self._decoder = JointStateDecoder()

@@ -95,9 +95,12 @@ class ClutchPlant(BenchNode):
         self._forces = JointStateDecoder()
         self._motor = JointField("motor", "effort")
         self._brake = JointField("brake", "effort")
-        self.subscribe(JointState, CLAMP_FORCE, self._on_clamp_force, LATEST_QOS, raw=True)
+        bound = self.network.bindings()
+        if self.packs:      # (lockstep waits for a producer of every internal input subscribed)
+            self.subscribe(JointState, CLAMP_FORCE, self._on_clamp_force, LATEST_QOS, raw=True)
         self.subscribe(JointState, MOTOR_TORQUE, self._on_motor_torque, LATEST_QOS, raw=True)
-        self.subscribe(JointState, BRAKE_TORQUE, self._on_brake_torque, LATEST_QOS, raw=True)
+        if self.packs or "brake_torque" in bound:
+            self.subscribe(JointState, BRAKE_TORQUE, self._on_brake_torque, LATEST_QOS, raw=True)
         if self.inputs is not None:
             self._load = JointField("load", "effort")
             self.subscribe(JointState, LOAD_TORQUE, self._on_load_torque, LATEST_QOS, raw=True)

@@ -131,6 +131,8 @@ QOS: dict[str, QosSpec] = {
                                                   "late still sees an active stop"),
     "latest": QosSpec(1, doc="subscriptions of nodes that hold only the latest value"),
     "samples": QosSpec(200, doc="sensor-node subscriptions that integrate every truth sample"),
+    "burst": QosSpec(1000, doc="sensors/acceleration/* publishers (accelerometer node): a batch "
+                               "of ~256 samples is published at once, none may be overwritten"),
     "heartbeat": QosSpec(10, doc="internal/heartbeat, publishers and subscribers"),
     "diagnostics": QosSpec(10, doc="/diagnostics publishers (rqt_robot_monitor subscribes "
                                    "reliable or best-effort)"),

@@ -35,7 +35,11 @@ value [Pa]}``; ``temperature_below``/``temperature_above`` ``{pack, value
 ``hold`` [s] asks the condition to stay true that long without interruption.
 A step without ``wait`` advances at once.  ``{repeat: N, name: cycle, steps: [...]}``
 in a step list stands for its steps N times (expanded when the program is read;
-the step names get `` [cycle i/N]``); blocks may nest.
+the step names get `` [cycle i/N]``); blocks may nest.  ``log_every: M`` in a block logs
+only repetitions 1, M, 2M, ... (the judder study's "cycle 1, then every 4th": ``M = 4``, 26 of
+100 cycles): their steps have ``Step.log`` true, the others false, and a runner that honours
+it (the centrifugal dyno's, :mod:`clutch_twin.bench.centrifugal`) records no periodic topics
+during the unlogged ones.
 
 A ``profile`` (:mod:`clutch_twin.programs.profiles`) runs, like a ramp, from
 the value in force at step start to ``to`` (default 1) over ``closure`` [s]
@@ -221,6 +225,7 @@ class Step:
     name: str
     set: StepCommands
     wait: Wait | None = None
+    log: bool = True        # False: a repeat block's ``log_every`` leaves this cycle unlogged
 
 
 @dataclass(frozen=True)
@@ -308,6 +313,9 @@ SECTIONS: dict[str, dict[str, Key]] = {
         "name": Key("string", "label of the block (step names get [name i/N]; default repeat)"),
         "steps": Key("list", "the steps repeated (steps or repeat blocks)", required=True,
                      section="step"),
+        "log_every": Key("count", "log (record) the first repetition and then every N-th "
+                         "only, e.g. 4: 1, 4, 8, ... (the judder study); default 1 = every one",
+                         lo=1.0, default=1),
     },
     "profile": {
         "profile": Key("choice", "profile shape", required=True, choices=tuple(PROFILES)),
@@ -433,8 +441,9 @@ class _Parser:
         steps = tuple(self.steps(steps_data, "steps"))
         return Program(name, description, limits, steps, self.file)
 
-    def steps(self, items: list[Any], key: str, suffix: str = "") -> list[Step]:
-        """Steps of a list, ``repeat`` blocks expanded in place (names get ``[i/N]``)."""
+    def steps(self, items: list[Any], key: str, suffix: str = "", log: bool = True) -> list[Step]:
+        """Steps of a list, ``repeat`` blocks expanded in place (names get ``[i/N]``; with
+        ``log_every: M`` the repetitions other than 1, M, 2M, ... get ``log`` False)."""
         out: list[Step] = []
         for i, item in enumerate(items):
             ikey = f"{key}[{i}]"
@@ -449,11 +458,17 @@ class _Parser:
                 if not isinstance(body, list) or not body:
                     raise self.error(bkey, "expected a non-empty list of steps")
                 label = self.string(d.get("name", "repeat"), self.join(ikey, "name"))
+                every = d.get("log_every", 1)
+                if isinstance(every, bool) or not isinstance(every, int) or every < 1:
+                    raise self.error(self.join(ikey, "log_every"),
+                                     f"expected a whole number >= 1, got {_show(every)}")
                 for n in range(count):
-                    out.extend(self.steps(body, bkey, f"{suffix} [{label} {n + 1}/{count}]"))
+                    logged = log and (n == 0 or (n + 1) % every == 0)
+                    out.extend(self.steps(body, bkey, f"{suffix} [{label} {n + 1}/{count}]",
+                                          logged))
                 continue
             step = self.step(item, ikey, len(out))
-            out.append(Step(step.name + suffix, step.set, step.wait) if suffix else step)
+            out.append(Step(step.name + suffix, step.set, step.wait, log) if suffix else step)
         return out
 
     def limits(self, data: Any, key: str) -> Limits:
