@@ -57,7 +57,10 @@ def main_() -> None:
           f"wall / {cpu:.1f} s CPU (RTF {res['duration'] / wall:.1f}); {res['messages']} messages; "
           f"drum {res['final_drum_temperature']:.1f} degC at the end")
     (tmp / "hundred" / "clutch_twin_config.yaml").write_text(dyno_yaml(cfg))
-    rc, wall, cpu = timed(lambda: main(["analyze", "judder", str(tmp / "hundred"), "--json"]))
+    import contextlib
+    import io
+    with contextlib.redirect_stdout(io.StringIO()):     # the report itself is not the figure
+        rc, wall, cpu = timed(lambda: main(["analyze", "judder", str(tmp / "hundred"), "--json"]))
     print(f"analyze judder on the 100-cycle bag: {wall:.1f} s wall / {cpu:.1f} s CPU (exit {rc})",
           file=sys.stderr)
     print("load average (1, 5, 15 min) at the end: " + ", ".join(f"{x:.1f}" for x in os.getloadavg()),

@@ -135,3 +135,15 @@ def test_analyze_judder_reports_the_logged_cycles_under_their_numbers(logged_bag
     report = json.loads(buf.getvalue())
     assert [c["cycle"] for c in report["cycles"]] == [1, 4, 8]
     assert all(math.isfinite(c["ts"]) and math.isfinite(c["td"]) for c in report["cycles"])
+
+
+def test_the_shipped_study_program_logs_cycle_1_and_every_4th_of_100() -> None:
+    program = load_program(REPO / "config" / "programs" / "judder_100_study.yaml", [])
+    every = load_program(REPO / "config" / "programs" / "judder_100.yaml", [])
+    logged = sorted({int(s.name.split("[cycle ")[1].split("/")[0]) for s in program.steps
+                     if s.log and "[cycle " in s.name})
+    assert logged == [1, *range(4, 101, 4)] and len(logged) == 26
+    assert all(s.log for s in every.steps)
+    # the same cycles otherwise
+    assert [(s.name, s.set, s.wait) for s in program.steps] == \
+        [(s.name, s.set, s.wait) for s in every.steps]

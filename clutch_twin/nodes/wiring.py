@@ -27,8 +27,16 @@ Per node (``in`` = subscribed, ``out`` = published):
   (velocity of joint ``brake``, for the slip power).
   out: ``internal/brake_torque`` (JointState, joint ``brake``, effort =
   torque magnitude [N·m]; position and velocity empty, every tick).
+* ``load_motor`` (centrifugal dyno) -- ``LoadMotor``.
+  in: ``load_motor/torque_command`` [N·m], ``estop``, ``truth/joint_states``
+  (velocity of the joint ``internal/bench_info`` names as ``at.load_torque``).
+  out: ``internal/load_torque`` (JointState, joint ``load``, effort = signed torque
+  on the load inertia [N·m], every tick).
+* ``accelerometer`` (centrifugal dyno) -- one ``Accelerometer`` per sensor.
+  in: ``truth/joint_states`` (every sample). out: ``sensors/acceleration/<name>``
+  (sensor_msgs/Imu, one per sample at ``sample_rate``, in bursts of one batch).
 * ``clutch_plant`` -- ``Drivetrain`` (driveline, packs, plate thermal).
-  in: the three ``internal/*`` inputs above (latest value held), ``estop``.
+  in: the ``internal/*`` inputs above that the bench has (latest value held), ``estop``.
   out: ``truth/joint_states`` (every period), ``truth/temperature/<k>``
   (sensor_msgs/Temperature [°C], 100 Hz), ``internal/bench_info`` (once,
   latched).
@@ -46,7 +54,9 @@ Per node (``in`` = subscribed, ``out`` = published):
 ``internal/bench_info`` (diagnostic_msgs/DiagnosticStatus): ``name`` =
 ``bench_info``, ``hardware_id`` = ``clutch_plant``, values ``packs`` (comma
 separated), ``ratio.<k>`` (input/output speed ratio of pack ``k``) and
-``device_period`` [s]; the controller learns the pack ratios from it.
+``device_period`` [s], and ``at.<channel>`` (the inertia each device torque acts on, e.g.
+``at.motor_torque``: the drive motor and the load motor follow that joint's speed); the
+controller learns the pack ratios from it.
 
 QoS (values in :data:`clutch_twin.nodes.names.QOS`): every publisher of a
 periodic topic (truth, sensors, internal) uses ``bench`` (reliable, keep-last
