@@ -176,7 +176,7 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
     if not specs:
         raise ConfigError(str(config_path), "<launch>", "nothing to launch")
     if any(s.device for s in specs) and packless:
-        from clutch_twin.bench.centrifugal import load_dyno_config
+        from clutch_twin.bench.centrifugal_config import load_dyno_config
 
         load_dyno_config(config_path)
     elif any(s.device for s in specs):

@@ -10,8 +10,7 @@ once per tick, publishes the torque on the load inertia as
 does with ``internal/brake_torque``.  Until the first command the model
 absorbs its ``torque_command`` parameter (as in-process); it holds until the
 bench starts (wiring doc).  On ``estop`` the model drops its torque
-(``LoadMotor.estop``), as the in-process bench's ``DynoDevices.estop`` does
-not: there the load keeps its command -- a documented difference (README).
+(``LoadMotor.estop``, as ``DynoDevices.estop`` in-process) and publishes it at once.
 Parameters: ``/**`` common ones and
 :class:`~clutch_twin.physics.load_motor.LoadMotorParams`.
 """
