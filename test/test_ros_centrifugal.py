@@ -154,7 +154,9 @@ def test_lockstep_over_dds_equals_the_in_process_run(tmp_path, ros_env):
             best = (err, shift, len(pairs))
     assert best is not None, "no common stamps between the bags"
     err, shift, n = best
-    assert n > 1000 and shift <= 3
+    assert shift <= 3
+    # the whole program is in the bag (the recorder found the dyno's topics before the clock ran)
+    assert len(kb) >= len(ka) and n == len(ka)
     # engaged and sliding: the compared rows include the shoes' friction torque
     assert np.abs(b[:, -1]).max() > 1.0
     assert err < 1e-6, f"lockstep truth differs from the in-process run by {err} (shift {shift})"

@@ -253,7 +253,7 @@ def test_every_device_node_publishes_its_contract_topics_with_their_types() -> N
         assert bench.msgs["sensors/temperature/k1"][-1][1].temperature == pytest.approx(60, abs=6)
         values = {kv.key: kv.value for kv in info.values}
         assert values == {"packs": "k1,k2", "ratio.k1": "2.0", "ratio.k2": "1.5",
-                          "device_period": "0.001"}
+                          "device_period": "0.001", "at.motor_torque": "motor"}
         # truth samples are stamped one device period apart
         stamps = [stamp_ns(m) for _, m in bench.msgs["truth/joint_states"][-200:]]
         assert {b - a for a, b in zip(stamps, stamps[1:])} == {1_000_000}

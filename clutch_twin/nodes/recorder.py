@@ -6,7 +6,7 @@ What it records (parameter ``topics``):
   for the packs of the params file (the common parameter ``packs``),
   subscribed at start with the type of the table, plus every other topic that
   appears later under the node's namespace (the graph is polled every
-  ``discovery_period``);
+  ``discovery_period`` of steady time, also on sim time);
 * otherwise exactly the listed topics (absolute, or relative to the node's
   namespace), subscribed as soon as their type is known (table or graph).
 
@@ -50,6 +50,7 @@ from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
 from rclpy.callback_groups import CallbackGroup
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
@@ -162,7 +163,11 @@ class Recorder(Node):
                                 else RECORDER_QOS)
         self._poll_timer = self.create_timer(p.poll_period, self.poll)
         self._flush_timer = self.create_timer(p.flush_period, self.flush)
-        self._discovery_timer = self.create_timer(p.discovery_period, self.discover)
+        # the graph is polled on the steady clock: on sim time (lockstep) a discovery timer on
+        # /clock would first fire after discovery_period of simulated time, when a bench whose
+        # topics are not in the table (no packs: the centrifugal dyno) has run that long
+        self._discovery_timer = self.create_timer(p.discovery_period, self.discover,
+                                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.diagnostics = Diagnostics(self, self._diagnostic_report)
         self.get_logger().info(
             f"recording {len(self._subs)} topic(s) into {self.output} ({p.storage}), "
