@@ -6,7 +6,7 @@ What it records (parameter ``topics``):
   for the packs of the params file (the common parameter ``packs``),
   subscribed at start with the type of the table, plus every other topic that
   appears later under the node's namespace (the graph is polled every
-  ``discovery_period`` of steady time, also on sim time);
+  ``discovery_period``, of steady time when on sim time);
 * otherwise exactly the listed topics (absolute, or relative to the node's
   namespace), subscribed as soon as their type is known (table or graph).
 
@@ -163,11 +163,11 @@ class Recorder(Node):
                                 else RECORDER_QOS)
         self._poll_timer = self.create_timer(p.poll_period, self.poll)
         self._flush_timer = self.create_timer(p.flush_period, self.flush)
-        # the graph is polled on the steady clock: on sim time (lockstep) a discovery timer on
-        # /clock would first fire after discovery_period of simulated time, when a bench whose
-        # topics are not in the table (no packs: the centrifugal dyno) has run that long
-        self._discovery_timer = self.create_timer(p.discovery_period, self.discover,
-                                                  clock=Clock(clock_type=ClockType.STEADY_TIME))
+        # on sim time the graph is polled on the steady clock: a discovery timer on /clock
+        # would first fire after discovery_period of simulated time, when a bench whose topics
+        # are not in the table (no packs: the centrifugal dyno) has run that long (lockstep)
+        steady = Clock(clock_type=ClockType.STEADY_TIME) if self._sim_time else None
+        self._discovery_timer = self.create_timer(p.discovery_period, self.discover, clock=steady)
         self.diagnostics = Diagnostics(self, self._diagnostic_report)
         self.get_logger().info(
             f"recording {len(self._subs)} topic(s) into {self.output} ({p.storage}), "
