@@ -182,7 +182,7 @@ def test_node_names_are_the_executables() -> None:
     assert set(NODE_NAMES) == {
         "solenoid_valve", "drive_motor", "clutch_plant", "powder_brake", "torque_speed_sensor",
         "pressure_sensor", "temperature_sensor", "controller", "recorder", "replayer", "bench_clock",
-        "clutch_actuator", "clamp_load_sensor"}
+        "clutch_actuator", "clamp_load_sensor", "load_motor", "accelerometer"}
 
 
 # ------------------------------------------------------------------ to_yaml

@@ -78,7 +78,7 @@ def test_actuator_and_bench_info_round_trip() -> None:
     msg = deserialize_message(actuator_info_status({"c1": 0.017635}), DiagnosticStatus)
     assert parse_actuator_info(msg) == {"c1": 0.017635}
     info = parse_bench_info(deserialize_message(
-        bench_info_status(["c1"], {"c1": 1.0}, 1e-3, motor_at="flywheel"), DiagnosticStatus))
+        bench_info_status(["c1"], {"c1": 1.0}, 1e-3, channels={"motor_torque": "flywheel"}), DiagnosticStatus))
     assert info.motor_at == "flywheel"
     wet = parse_bench_info(deserialize_message(bench_info_status(["k1"], {"k1": 1.0}, 1e-3),
                                                DiagnosticStatus))

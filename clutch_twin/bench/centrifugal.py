@@ -7,9 +7,12 @@ clutch -> drum -> torsional compliance -> load motor), the speed-controlled
 ``load_motor`` (channel ``load_torque``), the torque meter and tachometers
 (``torque_speed_sensor``: ``output_at`` is the load shaft), the IR thermometer on
 the drum (``temperature_sensor``) and the ``accelerometer.<name>`` sections.
-The common section has ``bench: centrifugal_dyno`` and no ``packs``.  ``load_motor`` and
-``accelerometer`` have no DDS node yet, so :func:`load_params` reads those two
-sections itself (``--set load_motor.torque_command=3`` works as for the others).
+Loading and validation: :mod:`clutch_twin.bench.centrifugal_config` (re-exported here).
+The common section has ``bench: centrifugal_dyno`` and no ``packs`` (the DDS nodes take
+``packs`` as empty on this bench kind, :data:`clutch_twin.nodes.base.PACKLESS_BENCHES`).
+The same file runs over DDS (``clutch-twin launch``): nodes ``drive_motor``,
+``clutch_plant``, ``load_motor``, ``torque_speed_sensor`` (tachometers, torque meter),
+``temperature_sensor`` (IR, keys ``at``/``label``) and ``accelerometer``.
 
 Devices step at the device period (1 ms) in the order drive motor -> load motor
 -> plant (0.1 ms substeps) -> sensors -> accelerometers, with the program's
@@ -23,15 +26,17 @@ friction torque), ``truth/temperature/<clutch>`` (drum), ``sensors/tachometers``
 (JointState drive/spider/drum speeds), ``sensors/torque_speed/load`` (load speed,
 torque meter), ``sensors/temperature/drum`` (IR), ``sensors/acceleration/<name>``
 (Imu at 5120 Hz, unless ``record_accelerometers`` is false), ``motor/speed_command``,
-``load_motor/torque_command``, ``controller/status``.
+``load_motor/torque_command``, ``controller/status``.  A repeat block's ``log_every``
+(:mod:`clutch_twin.programs.schema`): during the steps of unlogged cycles only the commands
+and ``controller/status`` are written, no truth, sensor or accelerometer sample (the
+models run on as ever).
 """
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -40,200 +45,18 @@ from ..bag.imu import encode_imu_block
 from ..bag.messages import (JointStateEncoder, encode_float64, encode_status, encode_temperature)
 from ..bag.topics import STATUS_LEVELS, centrifugal_topics, full_name
 from ..bag.writer import BagWriter
-from ..config import (ConfigError, ParamsFile, apply_overrides, build, parse_params,
-                      parse_yaml_scalar, read_yaml_file)
-from ..physics.accelerometer import Accelerometer, AccelerometerParams
+from ..physics.accelerometer import Accelerometer
 from ..physics.drivetrain import Drivetrain
-from ..physics.elements.shoe_clutch import ShoeClutchElement
-from ..physics.load_motor import LoadMotor, LoadMotorParams
-from ..physics.motor import DriveMotor, DriveMotorParams
-from ..physics.params import ParamError, param
-from ..physics.sensors import (TemperatureSensorParams, TorqueSpeedSensorParams, speed_sensor,
-                               temperature_sensor, torque_sensor)
+from ..physics.load_motor import LoadMotor
+from ..physics.motor import DriveMotor
+from ..physics.sensors import speed_sensor, temperature_sensor, torque_sensor
 from ..programs.executor import Commands, Measurements, ProgramExecutor
 from ..programs.schema import Program, load_program
-from .config_model import ControllerParams, plant_config
-from .network import check_bindings
+from .centrifugal_config import (  # noqa: F401 - re-exported: the dyno's loader lives there
+    BENCH_NAME, DEVICES, EXTRA_SECTIONS, DynoCommon, DynoConfig, DynoTachometers,
+    DynoThermometer, dyno_yaml, is_centrifugal, load_dyno_config, load_params)
 
-BENCH_NAME = "centrifugal_dyno"
 NS = 1_000_000_000
-DEVICES = {"motor_torque": "drive_motor", "load_torque": "load_motor"}
-
-
-@dataclass
-class DynoCommon:
-    """``/**`` of the centrifugal dyno."""
-
-    bench: str = param(BENCH_NAME, "-", "bench kind", choices=(BENCH_NAME,))
-    device_period: float = param(1e-3, "s", "device period", min=1e-4, max=0.01)
-    watchdog_timeout: float = param(0.2, "s", "DDS watchdog", min=0.0, min_exclusive=True)
-    record_accelerometers: bool = param(True, "-", "write sensors/acceleration/* (5120 Hz)")
-    packs: list = param([], "-", "no actuated packs on this bench (must be empty)")
-
-
-@dataclass
-class DynoTachometers:
-    """Which inertias the tachometers read (``torque_speed_sensor``)."""
-
-    drive_at: str = param("drive", "-", "drive-motor tachometer inertia")
-    spider_at: str = param("spider", "-", "clutch (spider) tachometer inertia")
-    drum_at: str = param("drum", "-", "drum tachometer inertia")
-    clutch: str = param("clutch", "-", "the shoe-clutch element")
-
-
-@dataclass
-class DynoConfig:
-    """Validated parameters of the centrifugal dyno."""
-
-    path: str
-    params: ParamsFile
-    common: DynoCommon
-    plant: Any
-    network: Any
-    motor: DriveMotorParams
-    load_motor: LoadMotorParams
-    torque_speed_sensor: TorqueSpeedSensorParams
-    tachometers: DynoTachometers
-    temperature_sensor: TemperatureSensorParams
-    accelerometers: dict[str, AccelerometerParams]
-    controller: ControllerParams
-    extra: dict[str, dict[str, Any]] = field(default_factory=dict)
-    packs: list[str] = field(default_factory=list)
-
-
-#: params-file sections of this bench's devices that have no DDS node (yet): read here
-EXTRA_SECTIONS = ("load_motor", "accelerometer")
-
-
-def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for k, v in d.items():
-        if isinstance(v, dict):
-            out.update(_flat(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
-def _nested(flat: dict[str, Any]) -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, v in flat.items():
-        *heads, last = key.split(".")
-        d = out
-        for h in heads:
-            d = d.setdefault(h, {})
-        d[last] = v
-    return out
-
-
-def load_params(path: str | Path) -> tuple[ParamsFile, dict[str, dict[str, Any]]]:
-    """The params file without, and the flat ``EXTRA_SECTIONS`` (``load_motor``, ``accelerometer``)."""
-    data = read_yaml_file(path)
-    extra: dict[str, dict[str, Any]] = {}
-    if isinstance(data, dict):
-        rest = {}
-        for key, sec in data.items():
-            name = key.rsplit("/", 1)[-1] if isinstance(key, str) else None
-            if name in EXTRA_SECTIONS and key in (name, f"/**/{name}", f"/bench/{name}"):
-                params = sec.get("ros__parameters") if isinstance(sec, dict) else None
-                if not isinstance(params, dict):
-                    raise ConfigError(str(path), key, "missing ros__parameters mapping")
-                extra[name] = _flat(params)
-            else:
-                rest[key] = sec
-        data = rest
-    return parse_params(data, str(path)), extra
-
-
-def dyno_yaml(cfg: DynoConfig) -> str:
-    """The effective configuration as one params file (what ``run`` stores beside the bag)."""
-    import yaml
-    text = cfg.params.to_yaml()
-    more = {f"/**/{name}": {"ros__parameters": _nested(values)}
-            for name, values in cfg.extra.items() if values}
-    return text + (yaml.safe_dump(more, sort_keys=False) if more else "")
-
-
-def is_centrifugal(path: str | Path) -> bool:
-    """True if the params file's common section says ``bench: centrifugal_dyno``."""
-    try:
-        pf, _ = load_params(path)
-    except ConfigError:
-        return False
-    return pf.common.get("bench") == BENCH_NAME
-
-
-def load_dyno_config(path: str | Path, overrides: Sequence[str] = ()) -> DynoConfig:
-    """Load and validate a centrifugal-dyno params file (ConfigError naming file and key)."""
-    pf, extra = load_params(path)
-    rest = []
-    for item in overrides:
-        target, sep, raw = item.partition("=")
-        node, _, name = target.strip().partition(".")
-        if node in EXTRA_SECTIONS and sep:
-            values = extra.setdefault(node, {})
-            if name not in values:
-                raise ConfigError(pf.path, target.strip(), f"unknown parameter of {node} (known: "
-                                  f"{', '.join(sorted(values)) or 'none in this file'})")
-            values[name] = parse_yaml_scalar(raw.strip())
-        else:
-            rest.append(item)
-    overrides = rest
-    if overrides:
-        pf = apply_overrides(pf, overrides)
-        # a common key overridden through a node (--set drive_motor.record_accelerometers=false)
-        for own in pf.nodes.values():
-            for key in list(own):
-                if key in DynoCommon.__dataclass_fields__ and key in pf.common:
-                    pf.common[key] = own.pop(key)
-    file = pf.path
-    common = build(DynoCommon, pf.common, file=file, prefix="/**")
-    if common.packs:
-        raise ConfigError(file, "/**.packs", "the centrifugal dyno has no actuated packs")
-    plant, network, _, _ = plant_config(pf.nodes.get("clutch_plant", {}), [], file=file)
-    try:
-        plant.substeps(common.device_period)
-    except ParamError as exc:
-        raise ConfigError(file, "/**.device_period", exc.reason) from None
-    check_bindings(network, file=file, devices=DEVICES, clamp=[])
-    ts_own = dict(pf.nodes.get("torque_speed_sensor", {}))
-    tach = {k: ts_own.pop(k) for k in list(ts_own) if k in DynoTachometers.__dataclass_fields__}
-    tachometers = build(DynoTachometers, tach, file=file, prefix="torque_speed_sensor")
-    ts = build(TorqueSpeedSensorParams, ts_own, file=file, prefix="torque_speed_sensor")
-    for key in ("drive_at", "spider_at", "drum_at"):
-        name = getattr(tachometers, key)
-        if network.inertia(name) is None:
-            raise ConfigError(file, f"torque_speed_sensor.{key}", f"no inertia {name!r} in the "
-                              "network")
-    if network.inertia(ts.output_at) is None:
-        raise ConfigError(file, "torque_speed_sensor.output_at", f"no inertia {ts.output_at!r}")
-    fr = next((f for f in network.frictions if f.name == tachometers.clutch), None)
-    if fr is None or fr.cls is not ShoeClutchElement:
-        raise ConfigError(file, "torque_speed_sensor.clutch", f"{tachometers.clutch!r} is not a "
-                          "shoe_clutch element of the network")
-    acc_own = extra.get("accelerometer", {})
-    groups: dict[str, dict[str, Any]] = {}
-    for key, value in acc_own.items():
-        name, _, rest = key.partition(".")
-        if not rest:
-            raise ConfigError(file, f"accelerometer.{key}", "expected accelerometer.<name>.<key>")
-        groups.setdefault(name, {})[rest] = value
-    accs = {n: build(AccelerometerParams, g, file=file, prefix=f"accelerometer.{n}")
-            for n, g in groups.items()}
-    return DynoConfig(
-        path=file, params=pf, common=common, plant=plant, network=network,
-        motor=build(DriveMotorParams, pf.nodes.get("drive_motor", {}), file=file,
-                    prefix="drive_motor"),
-        load_motor=build(LoadMotorParams, extra.get("load_motor", {}), file=file,
-                         prefix="load_motor"),
-        torque_speed_sensor=ts, tachometers=tachometers,
-        temperature_sensor=build(TemperatureSensorParams, pf.nodes.get("temperature_sensor", {}),
-                                 file=file, prefix="temperature_sensor"),
-        accelerometers=accs,
-        controller=build(ControllerParams, pf.nodes.get("controller", {}), file=file,
-                         prefix="controller"),
-        extra=extra)
-
 
 class DynoDevices:
     """Every device model of the dyno, stepped together at the device period."""
@@ -256,6 +79,7 @@ class DynoDevices:
         self.torque_meter = torque_sensor(ts, "load_shaft", seed)
         self.ir = temperature_sensor(cfg.temperature_sensor, "temperature/drum", seed)
         self.clutch_name = tc.clutch
+        self.ir_at = cfg.thermometer.at
         self.accel = ({n: Accelerometer(p, n, seed) for n, p in cfg.accelerometers.items()}
                       if cfg.common.record_accelerometers else {})
         self.truth = self.plant.truth()
@@ -295,7 +119,7 @@ class DynoDevices:
             s.update(dt, tr.velocity[self.idx[k]])
         self.load_speed.update(dt, tr.velocity[self.idx["load"]])
         self.torque_meter.update(dt, tr.effort[self.idx["load"]])
-        self.ir.update(dt, tr.temperature[self.clutch_name])
+        self.ir.update(dt, tr.temperature[self.ir_at])
 
     def read(self) -> dict[str, float]:
         """One reading of the 1 kHz sensors."""
@@ -314,6 +138,7 @@ class DynoDevices:
     def estop(self) -> None:
         self.estopped = True
         self.motor.estop()
+        self.load.estop()
 
 
 def run_dyno(cfg: DynoConfig, program: Program, out: Path | str | None, *, storage: str = "mcap",
@@ -334,6 +159,21 @@ def run_dyno(cfg: DynoConfig, program: Program, out: Path | str | None, *, stora
     rec = _DynoRecording(writer, dev, cfg.common.record_accelerometers) if writer else None
     n = 0
     stats = {"max_drum_temperature": dev.truth.temperature[dev.clutch_name]}
+    steps = program.steps
+    logging = True          # the step in force logs (a repeat block's log_every)
+    windows = [[0.0, math.inf]]     # logged time spans [s]: accelerometer samples come in batches
+
+    def kept(samples: dict[str, tuple[np.ndarray, np.ndarray]]
+             ) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+        if len(windows) == 1 and windows[0][1] == math.inf:
+            return samples
+        out = {}
+        for name, (ts, xs) in samples.items():
+            keep = np.zeros(len(ts), bool)
+            for a, b in windows:
+                keep |= (ts > a - 1e-9) & (ts <= b + 1e-9)
+            out[name] = (ts[keep], xs[keep])
+        return out
     try:
         ex.start(0.0)
         cmds = ex.update(dev.measurements())
@@ -351,6 +191,14 @@ def run_dyno(cfg: DynoConfig, program: Program, out: Path | str | None, *, stora
                 if ex.status_changed or n % status_every == 0:
                     st = ex.status
                     rec.status(stamp, st.program, st.state, st.step_index, st.step_name, st.reason)
+                    i = st.step_index
+                    now = steps[i].log if 0 <= i < len(steps) else True
+                    if now != logging:
+                        if now:
+                            windows.append([dev.t, math.inf])
+                        else:
+                            windows[-1][1] = dev.t
+                        logging = now
             if ex.finished or n >= max_steps:
                 break
             samples = dev.step(cmds)
@@ -363,11 +211,13 @@ def run_dyno(cfg: DynoConfig, program: Program, out: Path | str | None, *, stora
             temp = tr.temperature[dev.clutch_name]
             if temp > stats["max_drum_temperature"]:
                 stats["max_drum_temperature"] = temp
-            if rec is not None:
-                rec.period(int(round(tr.t * NS)), tr, dev.readings, samples, n % fast_every == 0,
-                           n % tt_every == 0, n % ir_every == 0)
+            if rec is not None and logging:
+                rec.period(int(round(tr.t * NS)), tr, dev.readings, kept(samples),
+                           n % fast_every == 0, n % tt_every == 0, n % ir_every == 0)
+            elif rec is not None and samples and any(len(ts) for ts, _ in samples.values()):
+                rec.samples(kept(samples))
         if rec is not None:
-            rec.samples({name: a.flush() for name, a in dev.accel.items()})
+            rec.samples(kept({name: a.flush() for name, a in dev.accel.items()}))
             rec.flush()
             writer.close()
     except BaseException:

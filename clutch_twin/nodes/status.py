@@ -1,7 +1,7 @@
 """``controller/status`` and ``internal/bench_info`` payloads (DiagnosticStatus)."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Mapping, Sequence
 
 from clutch_twin.bag.messages import encode_status
@@ -37,22 +37,29 @@ def status_fields(msg: Any) -> tuple[str, str, str]:
 @dataclass(frozen=True)
 class BenchInfo:
     """What ``internal/bench_info`` tells a controller: packs, ratios, device period [s];
-    ``motor_at``: the network inertia the drive torque acts on (the drive's speed feedback)."""
+    ``channels``: device input channel -> the network inertia it acts on."""
 
     packs: tuple[str, ...]
     ratios: Mapping[str, float]
     device_period: float
-    motor_at: str = "motor"
+    channels: Mapping[str, str] = field(default_factory=dict)
+
+    @property
+    def motor_at(self) -> str:
+        """The inertia the drive torque acts on (the drive's speed feedback), ``motor`` if
+        the plant names none."""
+        return self.channels.get("motor_torque", "motor")
 
 
 def bench_info_status(packs: Sequence[str], ratios: Mapping[str, float], device_period: float,
-                      hardware_id: str = "clutch_plant", motor_at: str | None = None) -> bytes:
-    """Serialized ``internal/bench_info`` (see the module doc)."""
+                      hardware_id: str = "clutch_plant",
+                      channels: Mapping[str, str] | None = None) -> bytes:
+    """Serialized ``internal/bench_info`` (see the module doc); ``channels``: device input
+    channel -> the inertia it acts on (values ``at.<channel>``, e.g. ``at.motor_torque``)."""
     values = {"packs": ",".join(packs)}
     values.update({f"ratio.{k}": repr(float(ratios[k])) for k in packs})
     values["device_period"] = repr(float(device_period))
-    if motor_at is not None:
-        values["motor_at"] = motor_at
+    values.update({f"at.{ch}": at for ch, at in (channels or {}).items()})
     return encode_status("bench_info", STATUS_LEVELS["OK"], "", hardware_id, values)
 
 
@@ -61,7 +68,8 @@ def parse_bench_info(msg: Any) -> BenchInfo:
     values = {kv.key: kv.value for kv in msg.values}
     if "packs" not in values:
         raise ValueError(f"{BENCH_INFO}: no value 'packs'")
-    packs = tuple(check_packs([p for p in values["packs"].split(",") if p]))
+    names = [p for p in values["packs"].split(",") if p]
+    packs = tuple(check_packs(names)) if names else ()     # a bench without packs (the dyno)
     ratios = {}
     for k in packs:
         key = f"ratio.{k}"
@@ -75,7 +83,8 @@ def parse_bench_info(msg: Any) -> BenchInfo:
     except (KeyError, ValueError):
         raise ValueError(f"{BENCH_INFO}: device_period missing or not a number: "
                          f"{values.get('device_period')!r}") from None
-    return BenchInfo(packs, ratios, period, values.get("motor_at") or "motor")
+    channels = {k[len("at."):]: v for k, v in values.items() if k.startswith("at.") and v}
+    return BenchInfo(packs, ratios, period, channels)
 
 
 def actuator_info_status(initial: Mapping[str, float], hardware_id: str = "clutch_actuator"

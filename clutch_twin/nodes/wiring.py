@@ -28,7 +28,7 @@ Per node (``in`` = subscribed, ``out`` = published):
 * ``drive_motor`` -- ``DriveMotor``.
   in: ``motor/speed_command`` [rad/s], ``motor/torque_limit`` [N·m],
   ``estop``, ``truth/joint_states`` (velocity of joint ``motor``: the drive's
-  own speed feedback; the joint ``motor_at`` of ``internal/bench_info`` when
+  own speed feedback; the joint ``at.motor_torque`` of ``internal/bench_info`` when
   the plant names one, e.g. the dry rig's ``flywheel``); watchdog topics as above.
   out: ``internal/motor_torque`` (JointState, joint ``motor``, effort = torque
   on the rotor [N·m], every tick, and at once on estop).
@@ -37,9 +37,16 @@ Per node (``in`` = subscribed, ``out`` = published):
   (velocity of joint ``brake``, for the slip power).
   out: ``internal/brake_torque`` (JointState, joint ``brake``, effort =
   torque magnitude [N·m]; position and velocity empty, every tick).
+* ``load_motor`` (centrifugal dyno) -- ``LoadMotor``.
+  in: ``load_motor/torque_command`` [N·m], ``estop``, ``truth/joint_states``
+  (velocity of the joint ``internal/bench_info`` names as ``at.load_torque``).
+  out: ``internal/load_torque`` (JointState, joint ``load``, effort = signed torque
+  on the load inertia [N·m], every tick).
+* ``accelerometer`` (centrifugal dyno) -- one ``Accelerometer`` per sensor.
+  in: ``truth/joint_states`` (every sample). out: ``sensors/acceleration/<name>``
+  (sensor_msgs/Imu, one per sample at ``sample_rate``, in bursts of one batch).
 * ``clutch_plant`` -- ``Drivetrain`` (driveline, packs, plate thermal).
-  in: the three ``internal/*`` inputs above (latest value held; the brake's
-  only when the network binds one), ``estop``.
+  in: the ``internal/*`` inputs above that the network binds (latest value held), ``estop``.
   out: ``truth/joint_states`` (every period), ``truth/temperature/<k>``
   (sensor_msgs/Temperature [°C], 100 Hz; packs with plate thermal only, not a
   dry disc), ``internal/bench_info`` (once, latched); for a pack with a plate
@@ -64,9 +71,9 @@ Per node (``in`` = subscribed, ``out`` = published):
 ``internal/bench_info`` (diagnostic_msgs/DiagnosticStatus): ``name`` =
 ``bench_info``, ``hardware_id`` = ``clutch_plant``, values ``packs`` (comma
 separated), ``ratio.<k>`` (input/output speed ratio of pack ``k``) and
-``device_period`` [s] and, when the drive torque acts on an inertia other than
-``motor``, ``motor_at`` (that inertia, e.g. the dry rig's ``flywheel``); the controller learns the pack ratios from
-it, the drive its speed-feedback joint.
+``device_period`` [s], and ``at.<channel>`` (the inertia each device torque acts on, e.g.
+``at.motor_torque``: the drive motor (the dry rig's ``flywheel``, the dyno's ``drive``) and
+the load motor follow that joint's speed); the controller learns the pack ratios from it.
 
 QoS (values in :data:`clutch_twin.nodes.names.QOS`): every publisher of a
 periodic topic (truth, sensors, internal) uses ``bench`` (reliable, keep-last
@@ -178,8 +185,9 @@ from clutch_twin.nodes.cdr import JointField, JointStateDecoder
 from clutch_twin.nodes.common import qos
 from clutch_twin.nodes.names import (
     BENCH_INFO, BRAKE_COMMAND, BRAKE_TORQUE, CLAMP_FORCE, DIAGNOSTICS, ESTOP, ESTOP_LATCHED,
-    HEARTBEAT, MOTOR_TORQUE, SHAFT_JOINTS, SHAFT_TOPICS, SPEED_COMMAND, STATUS, TORQUE_LIMIT,
-    TRUTH_JOINTS, command_range, command_topics, sensor_pressure, sensor_temperature,
+    HEARTBEAT, LOAD_SHAFT, LOAD_TORQUE, LOAD_TORQUE_COMMAND, MOTOR_TORQUE, SHAFT_JOINTS, SHAFT_TOPICS, SPEED_COMMAND, STATUS, TORQUE_LIMIT,
+    TACHOMETERS, TRUTH_JOINTS, command_range, command_topics, sensor_acceleration,
+    sensor_pressure, sensor_temperature,
     truth_pressure, truth_temperature, valve_command)
 from clutch_twin.nodes.safety import EstopLatch, Watchdog
 from clutch_twin.nodes.schedule import Overruns, PeriodSchedule, StampClock
@@ -188,7 +196,8 @@ from clutch_twin.nodes.status import (
 
 __all__ = [
     "BENCH_INFO", "BRAKE_COMMAND", "BRAKE_TORQUE", "CLAMP_FORCE", "DIAGNOSTICS", "ESTOP",
-    "ESTOP_LATCHED", "HEARTBEAT", "INFO_QOS", "LATEST_QOS", "MOTOR_TORQUE", "SAMPLES_QOS",
+    "ESTOP_LATCHED", "HEARTBEAT", "INFO_QOS", "LOAD_SHAFT", "LOAD_TORQUE", "LOAD_TORQUE_COMMAND",
+    "TACHOMETERS", "sensor_acceleration", "LATEST_QOS", "MOTOR_TORQUE", "SAMPLES_QOS",
     "SHAFT_JOINTS", "SHAFT_TOPICS", "SPEED_COMMAND", "STATUS", "STATUS_SUB_QOS", "TORQUE_LIMIT",
     "TRUTH_JOINTS", "BenchInfo", "BenchNode", "EstopLatch", "JointField", "JointStateDecoder",
     "Overruns", "PeriodSchedule", "StampClock", "Watchdog", "bench_info_status",
