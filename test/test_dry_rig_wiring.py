@@ -11,7 +11,6 @@ import pytest
 from clutch_twin.analysis.stability import Signals, engagement_window
 from clutch_twin.bench.config_model import load_bench_config
 from clutch_twin.launcher import launch_plan
-from clutch_twin.nodes import table
 from clutch_twin.nodes.names import actuator_command, command_range
 from rosutil import ros_context
 
