@@ -71,9 +71,11 @@ def test_the_dyno_runs_a_cycle_over_dds_and_analyze_judder_reads_its_bag(tmp_pat
     assert main(["run", "--config", str(DYNO), "--program", str(program), "--out", str(ref)]) == 0
     dds = tmp_path / "dds"
     # one process per device in real time, as `clutch-twin launch` runs it; the drive's
-    # watchdog gets 1 s: a loaded machine may starve the controller (test_ros_wirings)
+    # watchdog gets 1 s: a loaded machine may starve the controller (test_ros_wirings), and
+    # stopping nine processes may take longer than the default 10 s before SIGTERM
     code = launch(DYNO, program, record=dds, extra_env=ros_env, startup_timeout=120,
-                  overrides={"drive_motor": {"watchdog_timeout": 1.0}}, log_dir=tmp_path / "logs")
+                  stop_timeout=60, overrides={"drive_motor": {"watchdog_timeout": 1.0}},
+                  log_dir=tmp_path / "logs")
     assert code == 0, "the launched program did not end done:\n" + _logs(tmp_path / "logs")
     topics = {t.name: t for t in bag_info(dds).topics}
     for rel in ("truth/joint_states", "truth/temperature/clutch", "sensors/tachometers",
@@ -136,7 +138,7 @@ def test_lockstep_over_dds_equals_the_in_process_run(tmp_path, ros_env):
     assert main(["run", "--config", str(DYNO), "--program", str(program), "--out", str(ref)]) == 0
     dds = tmp_path / "dds"
     code = launch(DYNO, program, record=dds, extra_env=ros_env, startup_timeout=120,
-                  composed=True, lockstep=True, log_dir=tmp_path / "logs")
+                  stop_timeout=60, composed=True, lockstep=True, log_dir=tmp_path / "logs")
     assert code == 0, "the lockstep program did not end done:\n" + _logs(tmp_path / "logs")
     ka, a = truth_rows(ref)
     kb, b = truth_rows(dds)
