@@ -24,8 +24,9 @@ def _run(args: argparse.Namespace) -> int:
     from .bench.config_model import load_bench_config
     from .bench.runner import run_program
     from .programs.overrides import load_program_overridden, split_overrides
-    from .bench.centrifugal import is_centrifugal, run_cli as run_centrifugal
+    from .bench.centrifugal_config import is_centrifugal
     if is_centrifugal(args.config):
+        from .bench.centrifugal import run_cli as run_centrifugal
         return run_centrifugal(args)
 
     if isinstance(args.plot, str):

@@ -34,7 +34,6 @@ import zlib
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.signal import lfilter
 
 from clutch_twin.physics.params import check_bounds, param
 
@@ -100,7 +99,8 @@ class Accelerometer:
         # z = x - G2 f  ->  z[k+1] = Ad z + (Ad G2 + G1 - G2) f,  y = -C z + (1/m - C G2) f
         c = np.array([self._k_over_m, self._c_over_m])
         bz = self._ad @ self._g2 + self._g1 - self._g2
-        from scipy.signal import ss2tf
+        from scipy.signal import lfilter, ss2tf   # here: scipy.signal costs ~1 s to import
+        self._lfilter = lfilter
         num, den = ss2tf(self._ad, bz.reshape(2, 1), -c.reshape(1, 2),
                          np.array([[1.0 / p.housing_mass - c @ self._g2]]))
         self._b, self._a = num[0], den
@@ -160,7 +160,7 @@ class Accelerometer:
                  * np.cos(np.interp(ts, tp, arr[:, 3]) + self._phase)
                  + p.drive_unbalance * np.interp(ts, tp, arr[:, 4]) ** 2
                  * np.cos(np.interp(ts, tp, arr[:, 5]) + self._phase))
-        acc, self._zi = lfilter(self._b, self._a, force, zi=self._zi)
+        acc, self._zi = self._lfilter(self._b, self._a, force, zi=self._zi)
         self.t = float(ts[-1])
         if p.noise_sigma > 0.0:
             acc = acc + p.noise_sigma * self._noise(len(acc))
