@@ -7,8 +7,9 @@ minute it prints the RSS and CPU use of the composed process (from /proc).  At t
 reads the bag and prints, per periodic topic, the message rate of the first and the last
 full minute and their drift, and the samples missing (stamp gaps on the 1 kHz truth
 topics).  Goals (issue 9): RSS growth < 5 % from minute 1 to the end, no rate drift, no
-missing samples in lockstep (``--lockstep``; in real time missing samples are the
-overruns of a loaded machine, which the bag's /diagnostics report).
+missing samples in lockstep (``--lockstep``; in real time no period is skipped, so a
+missing sample is one lost between the publisher and the recorder, e.g. a catch-up burst
+deeper than the publisher's history, while the bag's /diagnostics report the overruns).
 
 Run (with DDS kept local): unshare --net -- bash -c 'ip link set lo up &&
   .venv/bin/python benchmarks/soak.py [--minutes 10] [--lockstep]'

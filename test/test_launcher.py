@@ -336,6 +336,19 @@ def test_launch_file_lockstep_adds_the_clock_and_makes_devices_and_controller_pa
         assert {"use_sim_time": True, "lockstep_nodes": participants} in by_exe[exe]["parameters"]
 
 
+def test_launch_file_lockstep_join_adds_an_external_participant(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    by_exe = _launched(monkeypatch, lockstep="true", controller="false",
+                       lockstep_join=" ext_controller, ")
+    by_exe.pop("_handlers")
+    participants = [s.executable for s in table.device_specs()] + ["ext_controller"]
+    assert "controller" not in by_exe
+    assert by_exe["bench_clock"]["parameters"][1] == {"lockstep_nodes": participants}
+    for s in table.device_specs():
+        assert {"use_sim_time": True, "lockstep_nodes": participants} in \
+            by_exe[s.executable]["parameters"]
+
+
 def test_effective_configuration_is_written_beside_a_complete_bag_only(config: Path,
                                                                        tmp_path: Path) -> None:
     from clutch_twin.launcher import write_effective_config

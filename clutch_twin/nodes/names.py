@@ -100,8 +100,11 @@ class QosSpec:
 
 #: Every QoS profile of the wiring, by name (``clutch_twin.nodes.common`` builds them).
 QOS: dict[str, QosSpec] = {
-    "bench": QosSpec(10, doc="every periodic bench publisher (sensors, truth, internal, "
-                             "clock); best-effort subscribers connect too"),
+    "bench": QosSpec(100, doc="every periodic bench publisher (sensors, truth, internal, "
+                              "clock); best-effort subscribers connect too; 100 deep: a "
+                              "catch-up tick publishes up to 20 samples at once, and depth "
+                              "10 overwrote ones a slow recorder had not acknowledged "
+                              "(1649 truth samples missing in a 10-minute real-time soak)"),
     "command": QosSpec(10, doc="command topics and the public estop, publishers and "
                                "subscribers (what `ros2 topic pub` offers by default)"),
     "status": QosSpec(10, latched=True, doc="controller/status publishers: a late "
