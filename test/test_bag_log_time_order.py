@@ -57,7 +57,9 @@ def assert_log_time_order(rows: list[tuple[int, int, str, bytes]]) -> None:
     ("hmcvt.yaml", "hm1_to_hm2.yaml", None, 0),
     # stopped before the program ends (exit 1), the bag is still complete and ordered
     ("separation_bench.yaml", "separation.yaml", "1.2", 1),
-], ids=["engage", "hm1_to_hm2", "separation_plates_and_field"])
+    # the centrifugal dyno's own runner, accelerometers at 5120 Hz in batches
+    ("centrifugal_dyno.yaml", "judder_3.yaml", "4.0", 1),
+], ids=["engage", "hm1_to_hm2", "separation_plates_and_field", "dyno_accelerometers"])
 def test_a_program_run_writes_its_bag_in_log_time_order(tmp_path, storage, config, program,
                                                         max_duration, code):
     bag = tmp_path / "bag"
@@ -72,6 +74,8 @@ def test_a_program_run_writes_its_bag_in_log_time_order(tmp_path, storage, confi
     # more than one window of every periodic topic, events and status in between
     assert len(rows) > 5000 and {"/bench/truth/joint_states", "/bench/controller/status",
                                  "/bench/motor/speed_command"} <= topics
+    if config == "centrifugal_dyno.yaml":
+        assert any(t.startswith("/bench/sensors/acceleration/") for t in topics)
     if config == "separation_bench.yaml":
         assert any(t.startswith("/bench/truth/plates/") for t in topics)
         assert any(t.startswith("/bench/truth/temperature_field/") for t in topics)

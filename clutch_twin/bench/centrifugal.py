@@ -43,6 +43,7 @@ import numpy as np
 from ..bag.bulk import FixedLayout
 from ..bag.imu import encode_imu_block
 from ..bag.messages import (JointStateEncoder, encode_float64, encode_status, encode_temperature)
+from ..bag.ordered import LogTimeQueue
 from ..bag.topics import STATUS_LEVELS, centrifugal_topics, full_name
 from ..bag.writer import BagWriter
 from ..physics.accelerometer import Accelerometer
@@ -234,11 +235,15 @@ def run_dyno(cfg: DynoConfig, program: Program, out: Path | str | None, *, stora
 
 
 class _DynoRecording:
-    """Block-buffered topics of the dyno (same approach as :mod:`.recording`)."""
+    """Block-buffered topics of the dyno (same approach as :mod:`.recording`), written in
+    log-time order (:class:`~clutch_twin.bag.ordered.LogTimeQueue`): a window goes out up to
+    the current period or the accelerometers' next sample, whichever is earlier."""
 
     def __init__(self, writer: BagWriter, dev: DynoDevices, accelerometers: bool,
                  namespace: str = "/bench", window: int = 2000) -> None:
         self.writer = writer
+        self.queue = LogTimeQueue(writer)
+        self.dev = dev
         self.window = window
         self.count = 0
         clutch = dev.clutch_name
@@ -262,7 +267,6 @@ class _DynoRecording:
         self.buf: dict[str, tuple[list[int], list[float]]] = {k: ([], []) for k in self.layouts}
         self.acc = {name: ([], []) for name in dev.accel} if accelerometers else {}
         self.clutch = clutch
-        self.events: list[tuple[int, str, bytes]] = []
 
     def period(self, stamp: int, tr: Any, r: dict[str, float],
                samples: dict[str, tuple[np.ndarray, np.ndarray]], fast: bool, tt: bool,
@@ -291,6 +295,17 @@ class _DynoRecording:
         self.samples(samples)
         if len(b["truth/joint_states"][0]) >= self.window:
             self.flush_periodic()
+            self.queue.write_before(self._cut(stamp))
+
+    def _cut(self, stamp: int) -> int:
+        """Log time [ns] before which nothing more can come: this period (its events may still
+        follow) or the accelerometers' next sample (they come in batches)."""
+        cut = stamp
+        for name in self.acc:
+            t = self.dev.accel[name].next_sample_time()
+            if t is not None:
+                cut = min(cut, int(round(t * NS)))
+        return cut
 
     def samples(self, samples: dict[str, tuple[np.ndarray, np.ndarray]]) -> None:
         """Queue accelerometer samples (times [s], readings) per sensor."""
@@ -306,7 +321,7 @@ class _DynoRecording:
                 lay = self.layouts[rel]
                 st = np.array(s, dtype=np.int64)
                 vals = np.array(v, dtype=np.float64).reshape(len(s), lay.n_values)
-                self.writer.write_block(self.h[rel], st, lay.encode_many(st, vals))
+                self.queue.block(self.h[rel], st, lay.encode_many(st, vals))
                 self.count += len(s)
                 s.clear()
                 v.clear()
@@ -314,28 +329,28 @@ class _DynoRecording:
             if ts:
                 t = np.concatenate(ts)
                 stamps = np.round(t * NS).astype(np.int64)
-                self.writer.write_block(self.h[f"sensors/acceleration/{name}"], stamps,
-                                        encode_imu_block(stamps, np.concatenate(xs), name))
+                self.queue.block(self.h[f"sensors/acceleration/{name}"], stamps,
+                                 encode_imu_block(stamps, np.concatenate(xs), name))
                 self.count += len(t)
                 ts.clear()
                 xs.clear()
 
     def command(self, rel: str, stamp: int, value: float) -> None:
-        self.events.append((stamp, rel, encode_float64(value)))
+        self.queue.message(self.h[rel], stamp, encode_float64(value))
+        self.count += 1
 
     def status(self, stamp: int, program: str, state: str, step: int, step_name: str,
                reason: str) -> None:
         level = STATUS_LEVELS["ERROR"] if state == "aborted" else STATUS_LEVELS["OK"]
         values = {"step": str(step), "step_name": step_name, "state": state, "reason": reason}
-        self.events.append((stamp, "controller/status",
-                            encode_status(program, level, state, "controller", values)))
+        self.queue.message(self.h["controller/status"], stamp,
+                           encode_status(program, level, state, "controller", values))
+        self.count += 1
 
     def flush(self) -> None:
+        """Write everything still buffered (the end of the run)."""
         self.flush_periodic()
-        for stamp, rel, data in sorted(self.events, key=lambda e: e[0]):
-            self.writer.write(self.h[rel], stamp, data)
-        self.count += len(self.events)
-        self.events.clear()
+        self.queue.write_all()
 
 
 def run_cli(args: Any) -> int:

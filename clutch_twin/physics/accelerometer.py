@@ -136,6 +136,13 @@ class Accelerometer:
             return self.flush()
         return _EMPTY, _EMPTY
 
+    def next_sample_time(self) -> float | None:
+        """Earliest time [s] a sample not yet returned can have; None: none queued yet (the
+        next one comes at or after the next state :meth:`advance` is given)."""
+        if self._next_sample is not None:
+            return self._next_sample
+        return self._queue[0][0] if self._queue else None
+
     def flush(self) -> tuple[np.ndarray, np.ndarray]:
         """Samples of every queued period (see :meth:`advance`)."""
         q = self._queue
