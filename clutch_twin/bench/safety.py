@@ -21,7 +21,11 @@ def plant_interlock(params: PlantParams, truth: Truth,
 
     Over-speed is checked on the measured shafts first (``shafts``: sensor label ->
     inertia, reported as "input shaft"), then on every other inertia of the network."""
-    for k, temp in truth.temperature.items():
+    temps, n = truth.temperature, truth.inertias
+    if ((not temps or max(temps.values()) <= params.interlock_temperature)
+            and (not n or max(map(abs, truth.velocity[:n])) <= params.interlock_speed)):
+        return None                 # every period: nothing to report (else the reason below)
+    for k, temp in temps.items():
         if temp > params.interlock_temperature:
             return (f"plate over-temperature: pack {k} at {temp:.1f} °C > "
                     f"{params.interlock_temperature:g} °C")
