@@ -114,6 +114,17 @@ def test_metadata_yaml_is_version_9_with_counts_qos_and_type_hashes(tmp_path: Pa
         assert entry["message_count"] == sum(1 for w in written if w[0] == meta["name"])
 
 
+@pytest.mark.parametrize("storage", STORAGES)
+def test_metadata_yaml_is_exactly_what_pyyaml_dumps_of_its_content(tmp_path: Path,
+                                                                   storage: str) -> None:
+    # the writer builds metadata.yaml from the dump of the inner mapping (one dump, not two)
+    write_bag(tmp_path / "bag", storage)
+    text = (tmp_path / "bag" / "metadata.yaml").read_text()
+    assert text == yaml.dump(yaml.safe_load(text), Dumper=getattr(yaml, "CSafeDumper",
+                                                                   yaml.SafeDumper),
+                             default_flow_style=False, sort_keys=False, width=1 << 16)
+
+
 def test_mcap_file_is_read_by_the_mcap_library_with_crcs_checked(tmp_path: Path) -> None:
     written = write_bag(tmp_path / "bag")
     with mcap_file(tmp_path / "bag").open("rb") as f:

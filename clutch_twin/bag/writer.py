@@ -93,6 +93,27 @@ def _dump_yaml(obj: Any) -> str:
                      width=1 << 16)
 
 
+_QOS_YAML: dict[str, str] = {}
+
+
+def _qos_yaml(profile: dict[str, Any]) -> str:
+    """``offered_qos_profiles`` text of one profile (cached: a bag's topics share a few)."""
+    key = repr(profile)
+    text = _QOS_YAML.get(key)
+    if text is None:
+        text = _QOS_YAML[key] = _dump_yaml([profile]).strip()
+    return text
+
+
+def _wrapped(key: str, body: str) -> str:
+    """``{key: value}`` dumped, from ``body`` = the dump of ``value`` (a mapping): block
+    style indents the mapping by two spaces (and sequences in it stay indentless), so this
+    is the same text :func:`_dump_yaml` gives, at half the cost (test_bag_writer checks it)."""
+    if body.startswith(("{", "[")):           # an empty mapping: flow style, one line
+        return f"{key}: {body}"
+    return f"{key}:\n" + "".join(f"  {line}\n" if line else "\n" for line in body.splitlines())
+
+
 @dataclass(frozen=True, slots=True)
 class TopicHandle:
     """A topic added to a :class:`BagWriter`; pass it to :meth:`BagWriter.write`."""
@@ -244,7 +265,7 @@ class BagWriter:
             self._rihs[msgtype] = rihs01
         handle = TopicHandle(len(self._topics) + 1, name, msgtype, self)
         self._storage.add_channel(handle.id, self._schemas[msgtype], name, msgtype,
-                                  _dump_yaml([profile]).strip(), self._rihs[msgtype])
+                                  _qos_yaml(profile), self._rihs[msgtype])
         self._topics[name] = handle
         self._qos[name] = profile
         return handle
@@ -328,12 +349,13 @@ class BagWriter:
         try:
             stats = self._storage.stats()
             info = self._metadata(stats)
-            self._storage.close(_dump_yaml(info).strip())
+            body = _dump_yaml(info)
+            self._storage.close(body.strip())
             self._closed = True
             self._write = self._closed_write
             meta = self.partial_path / "metadata.yaml"
             with meta.open("w", encoding="utf-8") as f:
-                f.write(_dump_yaml({"rosbag2_bagfile_information": info}))
+                f.write(_wrapped("rosbag2_bagfile_information", body))
                 f.flush()
                 os.fsync(f.fileno())
             self._publish()
