@@ -9,8 +9,10 @@ in ``self.schedule`` has its overruns reported.
 """
 from __future__ import annotations
 
+import functools
+
 import time
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.node import Node
@@ -370,6 +372,14 @@ class BenchNode(Node):
         """Put the device in its safe state (``active``) or release it."""
 
     # ------------------------------------------------------------- watchdog
+    def subscribe_channel_commands(self, topics: Mapping[str, str],
+                                   commands: dict[str, Any]) -> None:
+        """One command topic per channel (``topics[k]``, e.g. ``valve/<k>/command``): accepted
+        values go to ``commands[k]``; the topics feed the watchdog (:meth:`follow_commands`)."""
+        for k, topic in topics.items():
+            self.subscribe_command(topic, functools.partial(commands.__setitem__, k))
+        self.follow_commands(list(topics.values()), watchdog=True)
+
     def follow_commands(self, own_topics: Sequence[str], watchdog: bool = False) -> None:
         """Listen to every command topic (``own_topics`` the node subscribes itself with
         :meth:`subscribe_command`) and to ``controller/status``: the first accepted command

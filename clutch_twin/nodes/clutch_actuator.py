@@ -63,10 +63,7 @@ class ClutchActuatorNode(BenchNode):
         self._force_enc = JointStateEncoder(self.clutches)
         self._info_pub = self.create_publisher(DiagnosticStatus, ACTUATOR_INFO, INFO_QOS)
         self.enable_trips()
-        own = [actuator_command(k) for k in self.clutches]
-        for k, topic in zip(self.clutches, own):
-            self.subscribe_command(topic, self._setter(k))
-        self.follow_commands(own, watchdog=True)
+        self.subscribe_channel_commands({k: actuator_command(k) for k in self.clutches}, self.commands)
         self.subscribe_estop()
         self._info_pub.publish(actuator_info_status(
             {k: a.command for k, a in self.actuators.items()}, self.get_name()))
@@ -75,11 +72,6 @@ class ClutchActuatorNode(BenchNode):
             f"{k} (W_max {a.w_max:.0f} N)" for k, a in self.actuators.items()))
 
     # ------------------------------------------------------------ callbacks
-    def _setter(self, k: str) -> Any:
-        def accept(value: float) -> None:
-            self.commands[k] = value
-        return accept
-
     def on_estop(self, active: bool) -> None:
         for a in self.actuators.values():
             if active:

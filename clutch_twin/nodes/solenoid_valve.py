@@ -41,20 +41,12 @@ class SolenoidValve(BenchNode):
         self._force_pub = self.create_publisher(JointState, CLAMP_FORCE, BENCH_QOS)
         self._force_enc = JointStateEncoder(self.packs)
         self.enable_trips()
-        own = [valve_command(k) for k in self.packs]
-        for k, topic in zip(self.packs, own):
-            self.subscribe_command(topic, self._valve_setter(k))
-        self.follow_commands(own, watchdog=True)
+        self.subscribe_channel_commands({k: valve_command(k) for k in self.packs}, self.commands)
         self.subscribe_estop()
         self._timer = self.period_timer(self._tick)
         self.announce()
 
     # ------------------------------------------------------------ callbacks
-    def _valve_setter(self, k: str) -> Any:
-        def accept(value: float) -> None:
-            self.commands[k] = value
-        return accept
-
     def on_estop(self, active: bool) -> None:
         for v in self.valves.values():
             if active:
