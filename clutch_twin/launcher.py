@@ -311,6 +311,11 @@ def stop_children(children: Sequence[Child], timeout: float = 10.0,
 # ----------------------------------------------------------------------- graph
 
 
+def _matched_all(node: Any, pub: Any) -> bool:
+    """True once ``pub`` is matched with every subscription of its topic in the graph (>= 1)."""
+    return pub.get_subscription_count() >= max(1, node.count_subscribers(pub.topic_name))
+
+
 class _Watcher:
     """The launcher's own hidden node: graph queries and controller/status."""
 
@@ -332,6 +337,8 @@ class _Watcher:
         self._diag_sub: Any = None
         #: the latest ``/diagnostics`` values per node (hardware_id)
         self.health: dict[str, dict[str, str]] = {}
+        #: ``estop`` and ``controller/status`` publishers of :meth:`node_died`
+        self._stop_pubs: tuple[Any, Any] | None = None
 
     def watch_status(self) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus
@@ -355,29 +362,39 @@ class _Watcher:
         self._diag_sub = self.node.create_subscription(DiagnosticArray, DIAGNOSTICS, on_diag,
                                                        qos("diagnostics"))
 
-    def node_died(self, name: str, code: int | None, children: Sequence[Child]) -> None:
-        """A device or the controller process died: stop the bench at once (``estop``, which
-        every device takes directly) and abort the program naming the node."""
+    def arm_stop(self) -> None:
+        """Create the ``estop`` and ``controller/status`` publishers :meth:`node_died` uses, now,
+        so that DDS has matched them with every device long before a node dies."""
         from diagnostic_msgs.msg import DiagnosticStatus
         from std_msgs.msg import Bool
 
-        from clutch_twin.bag.messages import encode_bool
         from clutch_twin.nodes.common import COMMAND_QOS, STATUS_QOS
         from clutch_twin.nodes.names import ESTOP
+
+        if self._stop_pubs is None:
+            self._stop_pubs = (self.node.create_publisher(Bool, ESTOP, COMMAND_QOS),
+                               self.node.create_publisher(DiagnosticStatus, STATUS_TOPIC,
+                                                          STATUS_QOS))
+
+    def node_died(self, name: str, code: int | None, children: Sequence[Child]) -> None:
+        """A device or the controller process died: stop the bench at once (``estop``, which
+        every device takes directly) and abort the program naming the node (the controller
+        takes that cause also when it sees the estop first)."""
+        from clutch_twin.bag.messages import encode_bool
         from clutch_twin.nodes.status import device_status
 
-        estop = self.node.create_publisher(Bool, ESTOP, COMMAND_QOS)
-        status = self.node.create_publisher(DiagnosticStatus, STATUS_TOPIC, STATUS_QOS)
+        self.arm_stop()
+        estop, status = self._stop_pubs
         live = [c for c in children if c.proc.poll() is None]
-        # the survivors are matched with the new publishers before the first message
+        # matched with every subscriber in the graph before the first message (a no-op when
+        # arm_stop ran at start-up; bounded, the estop goes out regardless)
         deadline = time.monotonic() + 2.0
-        while (time.monotonic() < deadline and live
-               and estop.get_subscription_count() < 1):
+        while time.monotonic() < deadline and live and not (
+                _matched_all(self.node, estop) and _matched_all(self.node, status)):
             self.spin(0.01)
         reason = f"node {name} died (exit code {code})"
         status.publish(device_status("launcher", reason))
         estop.publish(encode_bool(True))
-        self._died = (estop, status)
 
     def overrun_summary(self) -> str:
         """One line: the overruns each device node reported last on ``/diagnostics``."""
@@ -532,6 +549,7 @@ def launch(config: str | os.PathLike[str], program: str | os.PathLike[str] | Non
             # whoever publishes controller/status (the controller, or a replayed run)
             watcher.watch_status()
             watcher.watch_diagnostics()
+            watcher.arm_stop()
             override_dir = tempfile.mkdtemp(prefix="clutch_twin_launch_")
             commands = _commands(plan, composed, override_dir)
             if composed:

@@ -124,6 +124,9 @@ def test_controller_node_runs_the_engage_program_to_done() -> None:
 @pytest.mark.parametrize(("how", "reason"), [
     ("abort service", "abort service"),
     ("estop", "estop"),
+    # the launcher publishes its e-stop and the cause together; taken in this order, the
+    # controller keeps the cause
+    ("estop, then its cause", "launcher: node powder_brake died (exit code -9) (estop)"),
     ("device trip", "clutch_plant: plate over-temperature: pack k1 at 351.0 °C > 350 °C"),
 ])
 def test_controller_started_by_service_aborts_to_the_safe_state(tmp_path: Path, how: str,
@@ -155,15 +158,23 @@ def test_controller_started_by_service_aborts_to_the_safe_state(tmp_path: Path, 
         assert not call(client_start).success        # already running
         if how == "abort service":
             assert call(client_abort).success
-        elif how == "estop":
+        elif how.startswith("estop"):
             bench.send("estop", True, hold=False)
-        else:
+        if how == "estop, then its cause":
+            bench.wait_for("controller/status", lambda m: m.hardware_id == "controller"
+                           and m.message == "aborted")
+            bench.send("controller/status", DiagnosticStatus(
+                level=DiagnosticStatus.ERROR, message="aborted", hardware_id="launcher",
+                values=[KeyValue(key="state", value="aborted"),
+                        KeyValue(key="reason", value="node powder_brake died (exit code -9)")]),
+                hold=False)
+        elif how == "device trip":
             bench.send("controller/status", DiagnosticStatus(
                 level=DiagnosticStatus.ERROR, message="aborted", hardware_id="clutch_plant",
                 values=[KeyValue(key="state", value="aborted"),
                         KeyValue(key="reason", value=reason.split(": ", 1)[1])]), hold=False)
         final = bench.wait_for("controller/status", lambda m: m.hardware_id == "controller"
-                               and m.message == "aborted")
+                               and m.message == "aborted" and values(m)["reason"] == reason)
         assert final.level == DiagnosticStatus.ERROR
         assert values(final)["reason"] == reason
         # safe state: valves 0, motor speed 0, the brake keeps its current

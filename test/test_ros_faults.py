@@ -24,6 +24,9 @@ from clutch_twin.launcher import launch
 from test_ros_estop import SLOW_PROGRAM
 from test_ros_lockstep import HMCVT
 
+#: the devices that step the plant (no sensor nodes)
+STEPPING = ("solenoid_valve", "drive_motor", "clutch_plant", "powder_brake")
+
 
 def find_node_process(module: str, domain: str, timeout: float = 120.0) -> int:
     """Pid of the process running ``python -m module`` in ROS domain ``domain``."""
@@ -103,8 +106,12 @@ def test_a_killed_recorder_leaves_a_recording_that_repair_rebuilds_up_to_the_las
     killed: list[int] = []
     thread = kill_later("clutch_twin.nodes.recorder", ros_env["ROS_DOMAIN_ID"], 3.0, killed,
                         tmp_path / "logs" / "recorder.log", "recording ")
+    # the four stepping devices and the recorder, one process each: what is tested is the
+    # repair of what the recorder flushed, not a recorder starved of CPU (all seven devices
+    # take ~1.9 of the 2 cores; a CI run lost 420 of 3029 live samples to that saturation,
+    # which test_ros_load.py and the recorder's diagnostics cover)
     code = launch(HMCVT, record=bag, controller=False, duration=60.0, extra_env=ros_env,
-                  startup_timeout=120, log_dir=tmp_path / "logs")
+                  startup_timeout=120, log_dir=tmp_path / "logs", executables=STEPPING)
     thread.join(5)
     assert killed and code == 1 and not (bag / "metadata.yaml").exists()
     assert main(["repair", str(bag)]) == 0
@@ -114,7 +121,7 @@ def test_a_killed_recorder_leaves_a_recording_that_repair_rebuilds_up_to_the_las
     # the device periods from the first recorded one on, in order on the 1 ms grid; real time
     # on a loaded machine may drop a few live samples before the recorder took them (a
     # catch-up tick publishes a burst; the recorder's diagnostics count full queues), so
-    # they are counted against the stamps: at most 1 % missing ...
+    # they are counted against the stamps: at most 1 % missing (none in the runs here) ...
     d = np.diff(stamps)
     assert np.all(d > 0) and np.all(d % 1_000_000 == 0)
     missing = int((stamps[-1] - stamps[0]) // 1_000_000) + 1 - len(stamps)

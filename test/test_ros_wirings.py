@@ -26,6 +26,9 @@ the in-process run, while other engineers' work loaded it (load average 7-23):
   lag 349 and 334 ms: peak 359 against 1351 N m, lock-up +95 ms, slip time +442 ms (both
   within the summed-lag bound, the peak far outside 3 %).
 
+Since then the lock-up delay is measured from the torque rise, both on the plant's stamps
+(the figures above are from the command's log time, which carries the recorder's lag too).
+
 Asserted, with margin over those figures, in both wirings: peak torque within 3 % when no
 stepping device lagged more than 20 ms (otherwise the peak is not bounded, and the bag's
 diagnostics say so); lock-up and slip time within the four devices' summed max lag + 20 ms -- the bound the bag itself
@@ -56,20 +59,27 @@ ENGAGE = ROOT / "config" / "programs" / "engage.yaml"
 
 
 def engagement(bag: Path) -> tuple[float, float]:
-    """(peak |friction torque| of k1 after the valve edge [N·m], lock-up delay after the edge [s])."""
+    """(peak |friction torque| of k1 after the valve edge [N·m], lock-up delay after the torque
+    rise [s]).
+
+    Both times are the plant's own stamps (``truth/joint_states``): the command's time in a
+    DDS bag is the recorder's log time, which carries the recorder's own lag (which no device
+    reports, so no bound covers it), so it is used only to find the engagement.
+    """
     data = read_topics(bag, ["/bench/truth/joint_states", "/bench/valve/k1/command"])
     cmd = data["/bench/valve/k1/command"]
     t_cmd = float(cmd.t[np.argmax(cmd.fields["data"] >= 0.5)])
     js = data["/bench/truth/joint_states"]
     k1 = js.names.index("k1")
     t = np.asarray(js.t, dtype=float)
-    after = t > t_cmd
-    eff, vel = js.fields["effort"][after, k1], js.fields["velocity"][after, k1]
+    after = t > t_cmd - 1.0
+    eff, vel, t = js.fields["effort"][after, k1], js.fields["velocity"][after, k1], t[after]
     engaged = np.abs(eff) > 1.0
+    assert engaged.any(), f"{bag}: k1 never transmitted torque"
     first_torque = int(np.argmax(engaged))
     locked = np.nonzero((np.abs(vel) < 1e-6) & (np.arange(len(vel)) > first_torque))[0]
     assert locked.size, f"{bag}: k1 never locked up"
-    return float(np.abs(eff).max()), float(t[after][locked[0]] - t_cmd)
+    return float(np.abs(eff).max()), float(t[locked[0]] - t[first_torque])
 
 
 def _logs(folder: Path) -> str:
@@ -113,7 +123,8 @@ def test_real_time_under_a_background_cpu_hog_stays_within_the_measured_bounds(
     # the bag says how faithful it is: every stepping device's overruns and worst lag
     lags = {n: float(health[n]["max_lag_ms"]) / 1e3 for n in STEPPING}
     assert all(health[n]["time"] == "real time" for n in STEPPING)
-    detail = (f"peak {peak_dds:.1f} vs {peak_ref:.1f} N m, lock-up {lock_dds:.4f} vs "
+    detail = (f"peak {peak_dds:.1f} vs {peak_ref:.1f} N m, lock-up after the torque rise "
+              f"{lock_dds:.4f} vs "
               f"{lock_ref:.4f} s, slip time {slip * 1e3:+.1f} ms; max lag "
               + ", ".join(f"{n} {v * 1e3:.1f} ms" for n, v in lags.items()))
     if max(lags.values()) <= PEAK_LAG:

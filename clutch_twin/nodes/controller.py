@@ -34,7 +34,9 @@ program that is not running it answers failure and changes nothing.  The
 controller publishes ``internal/heartbeat`` (std_msgs/Header) at
 ``command_rate`` from a timer of its own (the bench watchdog's sign of life).  An ``estop`` true, or a
 ``controller/status`` in state aborted from another node (an interlock or
-watchdog trip), aborts the program with that reason.  The node itself never
+watchdog trip), aborts the program with that reason; an abort by ``estop`` takes the cause
+another node reports within :data:`CAUSE_WINDOW` (the launcher's "node X died", published with
+its e-stop: the two topics may be taken in either order), as ``<cause> (estop)``.  The node itself never
 exits when the program ends: whoever started it watches the status.
 Parameters: ``/**`` common ones and
 :class:`~clutch_twin.bench.config_model.ControllerParams`.
@@ -68,6 +70,8 @@ from clutch_twin.programs.schema import Program, ProgramError, load_program
 
 NODE_NAME = "controller"
 _NS = 1_000_000_000
+#: an abort by ``estop`` adopts the cause another node reports within this window [s]
+CAUSE_WINDOW = 2.0
 
 
 class Controller(BenchNode):
@@ -111,6 +115,9 @@ class Controller(BenchNode):
                                                                        speed=False),
                            LATEST_QOS, raw=True)
         self._status_pub = self.create_publisher(DiagnosticStatus, STATUS, STATUS_QOS)
+        #: when an ``estop`` aborted the program [ns], and the cause another node gave for it
+        self._estop_abort_ns: int | None = None
+        self._cause: str | None = None
         self.subscribe(DiagnosticStatus, BENCH_INFO, self._on_bench_info, INFO_QOS)
         self.subscribe(DiagnosticStatus, ACTUATOR_INFO, self._on_actuator_info, INFO_QOS)
         for side, topic in SHAFT_TOPICS.items() if self.packs else ():
@@ -180,6 +187,7 @@ class Controller(BenchNode):
                 return str(exc)
         now = self.now_ns()
         self.program_executor.start(now / _NS)
+        self._estop_abort_ns = self._cause = None
         self.started = True
         self.get_logger().info(f"program {self.program.name!r} started")
         if self.lockstep is None:
@@ -289,13 +297,21 @@ class Controller(BenchNode):
         return on_msg
 
     def on_estop(self, active: bool) -> None:
-        if active and self.state == RUNNING:
-            self.abort("estop")
+        if active and self.state == RUNNING and self.abort("estop"):
+            self._estop_abort_ns = self.now_ns()
 
     def _on_status(self, msg: DiagnosticStatus) -> None:
         state, reason, who = status_fields(msg)
-        if who != self.get_name() and state == ABORTED and self.state == RUNNING:
-            self.abort(f"{who}: {reason}" if who else reason)
+        if who == self.get_name() or state != ABORTED:
+            return
+        cause = f"{who}: {reason}" if who else reason
+        if self.state == RUNNING:
+            self.abort(cause)
+        elif (self._estop_abort_ns is not None and self._cause is None
+              and self.now_ns() - self._estop_abort_ns <= CAUSE_WINDOW * _NS):
+            self._cause = f"{cause} (estop)"
+            self.get_logger().error(f"cause of the estop: {cause}")
+            self._publish_status()
 
     def _srv_start(self, request: Trigger.Request, response: Trigger.Response
                    ) -> Trigger.Response:
@@ -411,6 +427,8 @@ class Controller(BenchNode):
             st = self.program_executor.status
             name, state, step, step_name, reason = (st.program, st.state, st.step_index,
                                                     st.step_name, st.reason)
+            if state == ABORTED and self._cause is not None:
+                reason = self._cause
         else:
             name = self.program.name if self.program is not None else ""
             state, step, step_name, reason = IDLE, -1, "", ""
