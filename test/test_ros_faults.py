@@ -108,8 +108,9 @@ def test_a_killed_recorder_leaves_a_recording_that_repair_rebuilds_up_to_the_las
                         tmp_path / "logs" / "recorder.log", "recording ")
     # the four stepping devices and the recorder, one process each: what is tested is the
     # repair of what the recorder flushed, not a recorder starved of CPU (all seven devices
-    # take ~1.9 of the 2 cores; a CI run lost 420 of 3029 live samples to that saturation,
-    # which test_ros_load.py and the recorder's diagnostics cover)
+    # take ~1.9 of the 2 cores; a recorder that far behind at the kill has not taken what it
+    # lacks, so the last-stamp check below would measure its lag; test_ros_load.py and the
+    # recorder's queue diagnostics cover the saturated bench)
     code = launch(HMCVT, record=bag, controller=False, duration=60.0, extra_env=ros_env,
                   startup_timeout=120, log_dir=tmp_path / "logs", executables=STEPPING)
     thread.join(5)

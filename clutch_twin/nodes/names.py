@@ -137,8 +137,9 @@ QOS: dict[str, QosSpec] = {
                                             "subscriber still sees the last state"),
     "status_sub": QosSpec(10, doc="controller/status subscriptions of the nodes: volatile, "
                                   "compatible with any publisher"),
-    "recorder": QosSpec(1000, doc="the recorder's subscriptions: a deep queue rides out a "
-                                  "slow bag write"),
+    "recorder": QosSpec(10000, doc="the recorder's subscriptions: a deep queue rides out a "
+                                   "slow bag write and a recorder starved of CPU for "
+                                   "seconds (10 s of a 1 kHz topic)"),
     "recorder_latched": QosSpec(1000, latched=True, doc="the recorder's subscription to a "
                                 "topic every publisher offers transient-local"),
     "info": QosSpec(1, latched=True, doc="internal/bench_info: a late controller still gets "

@@ -12,7 +12,7 @@ What it records (parameter ``topics``):
   namespace), subscribed as soon as their type is known (table or graph).
 
 Subscriptions are reliable (:data:`~clutch_twin.nodes.common.RECORDER_QOS`,
-KEEP_LAST 1000) unless a discovered topic is offered best-effort only;
+KEEP_LAST 10000) unless a discovered topic is offered best-effort only;
 transient-local for topics every publisher offers so (``controller/status``
 from the start, a latched message sent before the recorder subscribed is
 still recorded; a discovered topic when all its publishers are latched), and
@@ -28,8 +28,10 @@ Polled, not called back: the subscriptions sit in a callback group that no
 executor waits on, and a timer takes every queued message of every
 subscription each ``poll_period``.  An executor callback costs about 0.3 ms
 of Python per message; polling takes a 1 kHz topic for a fifth of that
-(benchmarks/ros_endpoint_cost.py).  The queue (1000 deep) holds 1 s of a
-1 kHz topic, far more than a poll period.
+(benchmarks/ros_endpoint_cost.py).  The queue (10000 deep) holds 10 s of a
+1 kHz topic: one process per device on a loaded 2-core machine starved the recorder
+more than 1 s behind (a 1000-deep queue lost 0.56-0.66 s of every 1 kHz topic in such
+runs; 10000 lost none, RSS unchanged while no backlog builds up).
 
 Timestamps: each message is logged at its **receive time**, the RMW's
 reception timestamp (system clock, ns: the time the sample arrived, not when
