@@ -41,7 +41,7 @@ setup(
     # PyPI via the `ros` extra / requirements files: never forced here.
     install_requires=["numpy", "scipy", "rosbags>=0.10", "pyyaml", "matplotlib", "mcap", "tqdm",
                       "asammdf", "plotly", "lz4", 'backports.zstd; python_version < "3.14"',
-                      "foxglove-sdk"],
+                      "foxglove-sdk", "numba"],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
         "test": ["pytest", "mcap", "mcap-ros2-support", "jsonschema", "dask[distributed]", "selenium"],

@@ -184,6 +184,7 @@ class PlateField:
         self._t0 = float(p.initial_temperature)
         self.oil_temperature = float(p.oil_temperature)
         self._T = np.full(n, self._t0)
+        self._tab = self._t0
         self.heat_in = 0.0
         self.heat_to_oil = 0.0
         self.time = 0.0
@@ -212,8 +213,7 @@ class PlateField:
     @property
     def tab_temperature(self) -> float:
         """True temperature of the tab at the outer radius (z-mean of the rim cells) [degC]."""
-        i = self.nr - 1
-        return float(self._T[i * self.nz:(i + 1) * self.nz].mean())
+        return self._tab
 
     def face_power(self, pressure: float, mu: float, w: float) -> float:
         """Friction power of one face [W] for contact ``pressure`` [Pa], ``mu``, slip ``w`` [rad/s]."""
@@ -276,6 +276,8 @@ class PlateField:
         t_oil = self.oil_temperature
         rhs = self._cap / dt * self._T + q + g_oil * t_oil
         self._T = lu.solve(rhs)
+        i = self.nr - 1
+        self._tab = float(self._T[i * self.nz:(i + 1) * self.nz].mean())
         self.heat_in += float(q.sum()) * dt
         self.heat_to_oil += float(np.dot(g_oil, self._T - t_oil)) * dt
         self.time += dt

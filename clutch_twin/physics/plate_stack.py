@@ -80,6 +80,7 @@ import numpy as np
 from scipy.linalg.lapack import dgtsv as _gtsv
 
 from clutch_twin.physics.params import ParamError, check_bounds, param
+from clutch_twin.physics.plate_stack_kernel import PAR_NAMES, compiled_step
 
 __all__ = ["StackParams", "PlateStack", "ADAMS_STIFFNESS_SI", "adams_to_si"]
 
@@ -223,8 +224,13 @@ class PlateStack:
     QUIET_SPEED = 1.0e-7      # m/s
     QUIET_FORCE = 1.0e-3      # N
 
-    def __init__(self, params: StackParams) -> None:
+    def __init__(self, params: StackParams, kernel: str = "auto") -> None:
+        """``kernel``: ``"numba"`` (the compiled step of :mod:`plate_stack_kernel`),
+        ``"numpy"`` (this module's), ``"auto"`` (numba when installed and not disabled
+        by ``CLUTCH_TWIN_NUMBA=0``)."""
         check_bounds(params)
+        if kernel not in ("auto", "numba", "numpy"):
+            raise ValueError(f"kernel must be 'auto', 'numba' or 'numpy', got {kernel!r}")
         p = self.params = params
         nf = int(p.friction_plates)
         self.n_plates = 2 * nf + 1
@@ -290,6 +296,22 @@ class PlateStack:
         self._quiet = False
         self._last_inputs = (0.0, 0.0, 0.0)
         self._update_outputs(0.0, 0.0)
+        self._kernel = compiled_step() if kernel != "numpy" else None
+        if kernel == "numba" and self._kernel is None:
+            raise RuntimeError("plate stack: kernel 'numba' asked for, but numba is not "
+                               "installed or CLUTCH_TWIN_NUMBA=0")
+        if self._kernel is not None:
+            c = self._c
+            vals = dict(vars(c), sq=self._sq, r_m=self._r_m, drag_geo=self._drag_geo)
+            self._par = np.array([float(vals[k]) for k in PAR_NAMES])
+            self._spline_k1 = np.ascontiguousarray(self._spline_k, dtype=float)
+            z = self.z
+            self._kbuf = tuple(np.zeros(k) for k in (n, n, n, n, n, z, z, z, z, z, z))
+
+    @property
+    def kernel(self) -> str:
+        """The step in use: ``"numba"`` or ``"numpy"``."""
+        return "numba" if self._kernel is not None else "numpy"
 
     # ------------------------------------------------------------------ forces
     @property
@@ -458,7 +480,12 @@ class PlateStack:
         n_sub = int(self.params.substeps)
         h = dt / n_sub
         t_start = self.time
-        for _ in range(n_sub):
+        done = self._step_compiled(n_sub, h, dw, mu) if self._kernel is not None else 0
+        if done == n_sub:
+            self.time = t_start + dt
+            self._quiet = self._kmax[0] < self.QUIET_SPEED and self._kmax[1] < self.QUIET_FORCE
+            return self.torque
+        for _ in range(done, n_sub):
             self._advance(h)
             self._update_outputs(dw, mu)
             self.contact_work += abs(self.contact_torque * dw) * h
@@ -471,6 +498,44 @@ class PlateStack:
         self._quiet = (float(np.max(np.abs(self.v))) < self.QUIET_SPEED
                        and float(np.max(np.abs(self.net_force))) < self.QUIET_FORCE)
         return self.torque
+
+    def _step_compiled(self, n_sub: int, h: float, dw: float, mu: float) -> int:
+        """The first substeps by the compiled kernel; returns how many it did (the rest,
+        from a step whose Newton iteration failed, go to :meth:`_advance`)."""
+        x, v, xm, vm, net, gap, gap_rate, fc, ff, itq, dtk = self._kbuf
+        x[:] = self.x
+        v[:] = self.v
+        hist = self._hist
+        if hist is not None:
+            xm[:] = hist[0]
+            vm[:] = hist[1]
+            hist_h = hist[2]
+        else:
+            hist_h = 0.0
+        cap = self._spline_cap.copy()
+        (done, hist_h, self.contact_work, self.drag_work, ct, dt_, self._drag_coef,
+         h_min, self.clamp_force, max_v, max_net, _) = self._kernel(
+            n_sub, h, hist_h, x, v, xm, vm, self._par, self.mass, self._k_body,
+            self._c_body, self._spline_k1, self._g0, cap, self.pressure, self._eta,
+            self._dv, float(dw), float(mu), self.contact_work, self.drag_work,
+            net, gap, gap_rate, fc, ff, itq, dtk)
+        if done == 0:
+            return 0
+        self._kmax = (max_v, max_net)
+        self.time += done * h
+        self.x, self.v = x.copy(), v.copy()
+        self._hist = (xm.copy(), vm.copy(), hist_h)
+        self._ev = None
+        self._spline_cap = cap
+        self.net_force = net.copy()
+        self.gap, self.gap_rate = gap.copy(), gap_rate.copy()
+        self.contact_force, self.film_force = fc.copy(), ff.copy()
+        self.interface_torque, self.drag_torque_k = itq.copy(), dtk.copy()
+        self._h_min_now = h_min
+        self._joint_values = None
+        self.contact_torque, self.drag_torque = ct, dt_
+        self.torque = ct + dt_
+        return done
 
     def _skip_ok(self, pressure: float, dw: float, mu: float) -> bool:
         p0, w0, mu0 = self._last_inputs

@@ -111,7 +111,7 @@ class StackedWetPack(FrictionElement):
         mu = self._law.mu(wr)
         st = self.stack
         st.step(period, self._u / st.params.piston_area, wr, mu)
-        self._fn = max(float(st.contact_force.sum()) / st.z, self.FN_OPEN)
+        self._fn = max(st.clamp_force, self.FN_OPEN)       # sum(F_c,i)/z
         self._drag = st.drag_coefficient
         if self._faces is None and st.contact_force.max() > 0.0:
             self._faces = field_plate_faces(st)
