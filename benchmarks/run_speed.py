@@ -66,6 +66,37 @@ print(res.duration / best, res.duration / cpu)
 """
 
 
+_FRESH_SNIPPET = """
+import sys, tempfile, time
+t00 = time.perf_counter()
+from pathlib import Path
+from clutch_twin.bench.config_model import load_bench_config
+from clutch_twin.bench.runner import run_program
+from clutch_twin.programs.schema import load_program
+root = Path(sys.argv[1])
+cfg = load_bench_config(root / "config" / "separation_bench.yaml")
+prog = load_program(root / "config" / "programs" / "separation.yaml", cfg.packs)
+with tempfile.TemporaryDirectory() as tmp:
+    t0, c0 = time.perf_counter(), time.process_time()
+    res = run_program(cfg, prog, Path(tmp) / "bag")
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+print(res.duration / wall, res.duration / cpu, res.duration / (time.perf_counter() - t00))
+"""
+
+
+def fresh_separation_rtf(env_extra: dict[str, str]) -> tuple[float, float, float]:
+    """(wall, CPU, wall incl. imports) RTF of one separation run with the full bag in a
+    fresh interpreter (``env_extra``: e.g. an empty ``NUMBA_CACHE_DIR`` for a cold
+    compile, ``CLUTCH_TWIN_NUMBA=0`` for the numpy stack)."""
+    import os
+    import subprocess
+    env = dict(os.environ, PYTHONPATH=str(ROOT), PYTHONDONTWRITEBYTECODE="1", **env_extra)
+    out = subprocess.run([sys.executable, "-c", _FRESH_SNIPPET, str(ROOT)], env=env,
+                         capture_output=True, text=True, check=True)
+    a, b, c = out.stdout.strip().splitlines()[-1].split()
+    return float(a), float(b), float(c)
+
+
 def old_rtf(tree: Path, program: str, config: str = "hmcvt.yaml") -> tuple[float, float]:
     """(wall, CPU) RTF with the full bag of the old tree at ``tree`` (its own interpreter)."""
     import os
@@ -161,11 +192,13 @@ def main() -> None:
     ap.add_argument("--dry-before", type=Path, metavar="DIR",
                     help="source tree of the dry rig before a change (e.g. git archive COMMIT), "
                          "measured alternately with this one: the ratio of the same minute")
+    ap.add_argument("--separation-only", action="store_true",
+                    help="measure only the separation bench (issue 10)")
     args = ap.parse_args()
     print(f"machine: {platform.node()} {platform.machine()}, python {platform.python_version()}, "
           f"CPU-time RTF = simulated / process CPU time (less sensitive to other load), "
           f"load average {' '.join(f'{x:.1f}' for x in __import__('os').getloadavg())}; best of 3 runs")
-    for program in ("engage.yaml", "hm1_to_hm2.yaml"):
+    for program in () if args.separation_only else ("engage.yaml", "hm1_to_hm2.yaml"):
         r, wall, res = rtf(program, record=True)
         print(f"{program:<16} network form, full bag: {res.duration:.3f} s simulated in {wall:.3f} s wall, "
               f"RTF {r:.1f} (CPU-time RTF {res.cpu_rtf:.1f}; goal >= 20; before the network form: "
@@ -187,6 +220,27 @@ def main() -> None:
     print(f"separation.yaml on separation_bench.yaml with recording, stack.substeps=1 (one BDF2 "
           f"step per 1 ms period; figures within 3 % of 8 substeps): RTF {r:.1f} (CPU-time RTF "
           f"{res.cpu_rtf:.1f})")
+    r, wall, res = rtf("separation.yaml", record=True, config=sep_cfg,
+                       overrides=[])
+    import os
+    os.environ["CLUTCH_TWIN_NUMBA"] = "0"
+    try:
+        rn, walln, resn = rtf("separation.yaml", record=True, config=sep_cfg)
+    finally:
+        del os.environ["CLUTCH_TWIN_NUMBA"]
+    print(f"separation.yaml on separation_bench.yaml with recording, numba stack kernel vs the "
+          f"numpy stack (CLUTCH_TWIN_NUMBA=0), same minute: RTF {r:.1f} vs {rn:.1f} (CPU-time RTF "
+          f"{res.cpu_rtf:.1f} vs {resn.cpu_rtf:.1f})")
+    with tempfile.TemporaryDirectory() as cache:
+        cold = fresh_separation_rtf({"NUMBA_CACHE_DIR": cache})
+        warm = fresh_separation_rtf({"NUMBA_CACHE_DIR": cache})
+    nonumba = fresh_separation_rtf({"CLUTCH_TWIN_NUMBA": "0"})
+    for label, (w, c, total) in (("cold numba cache (compiles the kernel)", cold),
+                                 ("warm numba cache", warm), ("numpy stack", nonumba)):
+        print(f"separation.yaml, one run in a fresh process, {label}: RTF {w:.1f} (CPU-time RTF "
+              f"{c:.1f}; {total:.1f} counting the imports)")
+    if args.separation_only:
+        return
     dry_cfg = ROOT / "config" / "dry_clutch_rig.yaml"
     for record in (True, False):
         r, wall, res = rtf("dry_fast.yaml", record=record, config=dry_cfg)
