@@ -292,3 +292,23 @@ def test_temperature_field_image_round_trips_through_a_bag(tmp_path):
     assert got == pytest.approx(np.array(fields))
     rise, spread, i = sep.temperature_metrics(got)
     assert (rise, spread, i) == (pytest.approx(2.0), pytest.approx(11.0), 2)
+
+
+@pytest.mark.parametrize("exponent", [1.0, 2.0])
+def test_stacked_pack_driveline_mu_is_the_temperature_law_at_the_field_temperature(exponent):
+    from clutch_twin.physics.elements.stacked_pack import StackedWetPack
+    from clutch_twin.physics.elements.wet_pack import PackParams
+    pack = PackParams(friction_law="temperature", mu_static=0.38, mu_slip=0.34,
+                      stribeck_velocity=10.0, stribeck_exponent=exponent, drag_coefficient=0.0,
+                      friction_surfaces=12, r_outer=0.06545, r_inner=0.0505)
+    el = StackedWetPack("k1", pack, "a", "b")
+    el.mode = 1
+    mu = el.slow.mu
+    el._stack_fn(1.0e6 * el.stack.params.piston_area, 75.4)   # pressed, slipping at 75.4 rad/s
+    temps = []
+    for _ in range(400):
+        el.after_period(1e-3, 0.0)
+        temps.append(el._law.temperature)
+        for wr in (0.0, 0.3, -4.0, 75.4):
+            assert mu(wr, 1.0) == el._law.mu(wr)      # the same operations: the same value
+    assert temps[-1] > temps[0] + 1.0                  # the field heated the law's temperature

@@ -73,6 +73,14 @@ class StackedWetPack(FrictionElement):
         self._faces: tuple[int, int] | None = None
         self._qa = self._qb = 0.0
         self._n_acc = 0
+        law = params.make_law()
+        if type(law) is TemperatureFriction:
+            # mu_T(T) is constant over a period (the field steps after it): the driveline
+            # evaluates the Stribeck shape only, with mu_T of the last field temperature
+            # (the same operations as TemperatureFriction.mu, so the same values)
+            shape = "(abs(wr) / mu_ws)" if law.sigma == 1.0 else "(abs(wr) / mu_ws) ** mu_sigma"
+            self.MU = f"mut() * (mu_ratio + (1.0 - mu_ratio) * exp(-({shape})))"
+        self._mut = law.mu_t(law.temperature)
         super().__init__(name, params, a, b, params.ratio)
 
     @staticmethod
@@ -92,8 +100,15 @@ class StackedWetPack(FrictionElement):
 
     def constants(self) -> dict[str, Any]:
         p = self.pack
-        return {"cgeo": p.cgeo, "peak": p.peak, "stack_fn": self._stack_fn,
-                "stack_drag": self._stack_drag}
+        consts = {"cgeo": p.cgeo, "peak": p.peak, "stack_fn": self._stack_fn,
+                  "stack_drag": self._stack_drag}
+        if self.MU is not None:
+            law = self._law
+            consts.update(mut=self._mu_t, mu_ratio=law.ratio, mu_ws=law.w_s, mu_sigma=law.sigma)
+        return consts
+
+    def _mu_t(self) -> float:
+        return self._mut
 
     # called by the driveline -------------------------------------------------------
     def _stack_fn(self, u: float, wr: float) -> float:
@@ -131,6 +146,7 @@ class StackedWetPack(FrictionElement):
             self._n_acc = 0
         if isinstance(self._law, TemperatureFriction):
             self._law.temperature = self.field.tab_temperature
+            self._mut = self._law.mu_t(self._law.temperature)
 
     @property
     def temperature(self) -> float:
