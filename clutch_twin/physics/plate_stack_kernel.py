@@ -363,4 +363,15 @@ def compiled_step():
         g["_gtsv"] = jit(_gtsv)
         g["_evaluate"] = jit(_evaluate)
         _COMPILED = jit(step_kernel)
+        _warm_up(_COMPILED)
     return _COMPILED or None
+
+
+def _warm_up(kernel) -> None:
+    """Compile (or load from the cache) now, with zero steps on a dummy stack, so the
+    first integrated step of a bench running in real time does not wait for it."""
+    n, z = 4, 2
+    f = np.zeros
+    kernel(0, 1e-3, 0.0, f(n), f(n), f(n), f(n), f(len(PAR_NAMES)) + 1.0, np.ones(n), f(n),
+           f(n), f(n - 1), f(n + 1), f(n), 0.0, 0.07, 0.0, 0.0, 0.25, 0.0, 0.0,
+           f(n), f(z), f(z), f(z), f(z), f(z), f(z))
