@@ -122,3 +122,63 @@ def test_non_physical_separation_bench_exits_2_naming_the_key(override, key, tmp
     err = capsys.readouterr().err
     assert f"{key}:" in err and "separation_bench.yaml" in err
     assert not out.exists()
+
+
+def _coupling_frequency() -> float:
+    """Damped natural frequency [Hz] of the flexible coupling between the motor and the
+    input shaft, from the params file (the pack open: the input shaft's side is free)."""
+    from clutch_twin.bench.config_model import load_bench_config
+    net = load_bench_config(BENCH, []).network
+    spring = next(c for c in net.connections if c.name == "input_coupling").params
+    jm, ji = net.inertia("motor").J, net.inertia("input_shaft").J
+    c, d = float(spring["c"]), float(spring["d"])
+    jeq = jm * ji / (jm + ji)
+    zeta = d / (2.0 * math.sqrt(c * jeq))
+    return math.sqrt(c / jeq) * math.sqrt(1.0 - zeta ** 2) / (2.0 * math.pi)
+
+
+@pytest.fixture(scope="module")
+def shaft_figures(tmp_path_factory: pytest.TempPathFactory) -> dict[float, dict]:
+    """``analyze separation --json`` of the short program at 180 and 720 r/min."""
+    tmp = tmp_path_factory.mktemp("sep_dw")
+    out = {}
+    for rpm, w in ((180, 18.85), (720, 75.40)):
+        program = tmp / f"sep_{rpm}.yaml"
+        program.write_text(SHORT_PROGRAM.replace("motor_speed: 75.40", f"motor_speed: {w}"))
+        bag = tmp / f"bag_{rpm}"
+        assert main(["run", "--config", str(BENCH), "--program", str(program),
+                     "--out", str(bag)]) == 0
+        out[rpm] = bag
+    return out
+
+
+def test_measured_separation_torque_rings_at_the_coupling_mode_growing_with_speed_difference(
+        shaft_figures, capsys):
+    """The torque meter's shaft torque falls with the pack's and rings at the flexible
+    coupling's torsional frequency (independent of the speed difference), with an amplitude
+    that grows with it; the pack torque itself only rebounds once (README)."""
+    res = {}
+    for rpm, bag in shaft_figures.items():
+        capsys.readouterr()
+        assert main(["analyze", "separation", str(bag), "--json"]) == 0
+        res[rpm] = json.loads(capsys.readouterr().out)
+    f_c = _coupling_frequency()
+    assert 100.0 < f_c < 115.0
+    for r in res.values():
+        assert r["shaft_oscillation"] == "detected" and r["shaft_oscillation_maxima"] >= 3
+        assert r["shaft_oscillation_frequency"] == pytest.approx(f_c, rel=0.05)
+        assert r["oscillation"] == "no oscillation detected"
+    assert res[720]["shaft_oscillation_frequency"] == pytest.approx(
+        res[180]["shaft_oscillation_frequency"], rel=0.03)
+    assert res[720]["shaft_oscillation_amplitude"] > 1.1 * res[180]["shaft_oscillation_amplitude"]
+
+
+def test_analyze_separation_names_a_missing_shaft_joint(bench_bag: Path, capsys):
+    assert main(["analyze", "separation", str(bench_bag), "--shaft", "no_such_shaft"]) == 2
+    err = capsys.readouterr().err
+    assert "--shaft" in err and "no_such_shaft" in err and "input_shaft" in err
+
+
+def test_analyze_separation_plots_the_shaft_torque_after_the_fall(bench_bag: Path, tmp_path):
+    assert main(["analyze", "separation", str(bench_bag), "--plot", str(tmp_path / "p")]) == 0
+    assert (tmp_path / "p" / "separation_shaft_torque.png").stat().st_size > 10_000

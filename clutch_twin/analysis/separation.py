@@ -28,6 +28,11 @@ Definitions (PHYSICS 2.10; every function works on arrays, times in s):
   frequency is NaN and the report says ``no oscillation detected`` (``oscillation``:
   ``"detected"`` or ``"no oscillation detected"``, ``oscillation_maxima`` = the count;
   the amplitude is then that of the single rebound or decay in the window, as measured);
+* **shaft torque oscillation** (``shaft_*``): the same torque figures of the
+  torque meter's shaft torque (the truth effort of the shaft joint the
+  TR-1C sits on, ``--shaft``, default ``input_shaft``: the coupling torque,
+  before the sensor's noise and lag) -- the separation torque a bench
+  measures, which also carries the drive train's modes (README);
 * **mean contact stress before release**: the mean over friction interfaces
   and over the ``window`` (default 0.1 s) before the last full-contact sample,
   of contact force / face area [Pa];
@@ -57,6 +62,8 @@ HELP = "plate separation: separation time, speed, gap recovery h0, torque, plate
 
 PHASES = ("-", "A0", "A1", "B0", "B1")
 NO_OSCILLATION = "no oscillation detected"
+#: joint of the torque meter's shaft on the separation bench (torque_speed_sensor input_at)
+DEFAULT_SHAFT = "input_shaft"
 
 
 class SeparationError(ValueError):
@@ -217,13 +224,20 @@ class SeparationResult:
     h0_final_max: float
     oscillation: str = NO_OSCILLATION
     oscillation_maxima: int = 0
+    shaft_torque_peak: float = math.nan
+    shaft_oscillation_amplitude: float = math.nan
+    shaft_oscillation_frequency: float = math.nan
+    shaft_oscillation: str = NO_OSCILLATION
+    shaft_oscillation_maxima: int = 0
 
 
 def analyse(t: np.ndarray, x: np.ndarray, v: np.ndarray, gap: np.ndarray,
             contact_force: np.ndarray, torque: np.ndarray, nominal_gap: float,
             face_area: float, field: np.ndarray | None = None,
-            tol: float | None = None) -> tuple[SeparationResult, SeparationEvents]:
-    """All figures from arrays (``x``, ``v``: (N, bodies) with the piston first)."""
+            tol: float | None = None, shaft_torque: np.ndarray | None = None
+            ) -> tuple[SeparationResult, SeparationEvents]:
+    """All figures from arrays (``x``, ``v``: (N, bodies) with the piston first;
+    ``shaft_torque``: the torque meter's shaft torque at ``t``, optional)."""
     tol = 0.05 * nominal_gap if tol is None else tol
     ev = separation_events(t, x, gap, tol)
     vmax = max_separation_speed(np.asarray(v)[:, 1:], ev)
@@ -233,14 +247,20 @@ def analyse(t: np.ndarray, x: np.ndarray, v: np.ndarray, gap: np.ndarray,
     if field is not None and len(field):
         rise, spread, _ = temperature_metrics(field)
     h0 = gap_recovery(np.asarray(gap)[-1], nominal_gap)
+    shaft = {}
+    if shaft_torque is not None:
+        ts = torque_metrics(t, shaft_torque)
+        shaft = dict(shaft_torque_peak=ts.peak, shaft_oscillation_amplitude=ts.oscillation_amplitude,
+                     shaft_oscillation_frequency=ts.oscillation_frequency,
+                     shaft_oscillation=ts.oscillation, shaft_oscillation_maxima=ts.maxima)
     return SeparationResult(ev.t_open, ev.t_end, ev.separation_time, vmax * 1e3, tm.peak,
                             tm.t_peak, tm.oscillation_amplitude, tm.oscillation_frequency,
                             sigma, rise, spread, float(h0.min()), float(h0.max()),
-                            tm.oscillation, tm.maxima), ev
+                            tm.oscillation, tm.maxima, **shaft), ev
 
 
 # ---------------------------------------------------------------------------- bag + CLI
-def _plates_from_bag(bag: Path, pack: str):
+def _plates_from_bag(bag: Path, pack: str, shaft: str | None = None):
     from clutch_twin.bag.reader import read_topics
     topics = [f"/bench/truth/plates/{pack}", "/bench/truth/joint_states",
               f"/bench/truth/temperature_field/{pack}"]
@@ -263,11 +283,18 @@ def _plates_from_bag(bag: Path, pack: str):
     j = list(js.names).index(pack)
     torque = np.interp(t, js.t, js.fields["effort"][:, j])
     slip = np.interp(t, js.t, js.fields["velocity"][:, j])
+    shaft_torque = None
+    joint = shaft or DEFAULT_SHAFT
+    if joint in js.names:
+        shaft_torque = np.interp(t, js.t, js.fields["effort"][:, list(js.names).index(joint)])
+    elif shaft is not None:
+        raise SeparationError(f"{bag}: --shaft: no joint {shaft!r} in {topics[1]} (joints: "
+                              f"{', '.join(js.names)})")
     field = None
     if topics[2] in data:
         field = _decode_field(data[topics[2]])
     return (t, pos[:, bodies], vel[:, bodies], pos[:, gaps], eff[:, contacts], torque, slip,
-            field, [names[i] for i in gaps])
+            field, [names[i] for i in gaps], shaft_torque)
 
 
 def _decode_field(td) -> np.ndarray:
@@ -291,6 +318,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--tol", type=float, default=None,
                         help="position tolerance of the end of separation [m] (default 5 %% of "
                              "the nominal gap)")
+    parser.add_argument("--shaft", default=None,
+                        help="truth joint of the torque meter's shaft for the shaft_* figures "
+                             f"(default {DEFAULT_SHAFT}, skipped if the bag has none)")
     parser.add_argument("--json", action="store_true", help="print the figures as JSON")
     parser.add_argument("--plot", type=Path, default=None, help="write PNG plots to this directory")
 
@@ -299,9 +329,10 @@ def run(args: argparse.Namespace) -> int:
     import sys
     from clutch_twin.bag.writer import BagError
     try:
-        (t, x, v, gap, fc, torque, slip, field, gap_names) = _plates_from_bag(args.bag, args.pack)
+        (t, x, v, gap, fc, torque, slip, field, gap_names, shaft) = _plates_from_bag(
+            args.bag, args.pack, args.shaft)
         res, ev = analyse(t, x, v, gap, fc, torque, args.nominal_gap, args.face_area, field,
-                          args.tol)
+                          args.tol, shaft_torque=shaft)
     except (SeparationError, BagError) as exc:
         print(f"clutch-twin analyze separation: {exc}", file=sys.stderr)
         return 2
@@ -311,23 +342,26 @@ def run(args: argparse.Namespace) -> int:
                           for k, v in asdict(res).items()}, indent=2))
     else:
         for key, value in asdict(res).items():
-            if key == "oscillation_frequency" and not math.isfinite(value):
-                print(f"{key:28s} {NO_OSCILLATION} ({res.oscillation_maxima} torque maximum "
+            if key.endswith("oscillation_frequency") and not math.isfinite(value):
+                maxima = getattr(res, key.replace("frequency", "maxima"))
+                print(f"{key:28s} {NO_OSCILLATION} ({maxima} torque maximum "
                       f"in the 0.2 s window)")
             elif isinstance(value, str):
                 print(f"{key:28s} {value}")
             else:
                 print(f"{key:28s} {value:.6g}")
     if args.plot is not None:
-        plot(args.plot, t, torque, gap_recovery(gap, args.nominal_gap), ev, field, gap_names)
+        plot(args.plot, t, torque, gap_recovery(gap, args.nominal_gap), ev, field, gap_names,
+             shaft_torque=shaft)
     return 0
 
 
 def plot(out_dir: Path, t: np.ndarray, torque: np.ndarray, h0: np.ndarray,
          ev: SeparationEvents, field: np.ndarray | None,
          gap_names: Sequence[str] | None = None, r_range: tuple[float, float] = (49.2, 66.4),
-         thickness_mm: float = 1.6) -> list[Path]:
-    """PNG plots of torque, h0 curves and the temperature field at its hottest snapshot."""
+         thickness_mm: float = 1.6, shaft_torque: np.ndarray | None = None) -> list[Path]:
+    """PNG plots of torque, h0 curves and the temperature field at its hottest snapshot;
+    with ``shaft_torque`` also pack and shaft torque around the fall."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -347,6 +381,27 @@ def plot(out_dir: Path, t: np.ndarray, torque: np.ndarray, h0: np.ndarray,
     fig.tight_layout()
     fig.savefig(paths[-1], dpi=110)
     plt.close(fig)
+    if shaft_torque is not None:
+        tm = torque_metrics(t, torque)
+        t0 = tm.t_fall if math.isfinite(tm.t_fall) else ev.t_open
+        if math.isfinite(t0):
+            sel = (t >= t0 - 0.03) & (t <= t0 + 0.25)
+            fig, ax = plt.subplots(figsize=(8, 4))
+            ax.plot(t[sel], shaft_torque[sel], lw=1.0, label="shaft torque at the torque meter")
+            ax.plot(t[sel], torque[sel], lw=1.0, label="pack torque")
+            lo = min(float(np.min(shaft_torque[sel])), float(np.min(torque[sel])))
+            hi = max(float(np.max(torque[sel & (t >= t0)])),
+                     float(np.max(shaft_torque[sel & (t >= t0)])))
+            ax.set_ylim(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo))
+            ax.set_xlabel("time [s]")
+            ax.set_ylabel("torque [N·m]")
+            ax.set_title("Separation torque after its fall: pack and torque meter")
+            ax.legend(fontsize=8)
+            ax.grid(alpha=0.3)
+            paths.append(out_dir / "separation_shaft_torque.png")
+            fig.tight_layout()
+            fig.savefig(paths[-1], dpi=110)
+            plt.close(fig)
     fig, ax = plt.subplots(figsize=(8, 4))
     names = gap_names or [f"gap_{i + 1}" for i in range(h0.shape[1])]
     for i in range(h0.shape[1]):
