@@ -312,3 +312,15 @@ def test_stacked_pack_driveline_mu_is_the_temperature_law_at_the_field_temperatu
         for wr in (0.0, 0.3, -4.0, 75.4):
             assert mu(wr, 1.0) == el._law.mu(wr)      # the same operations: the same value
     assert temps[-1] > temps[0] + 1.0                  # the field heated the law's temperature
+
+
+def test_joint_lists_are_the_joint_values_built_once_per_integrated_step():
+    stack = PlateStack(StackParams())
+    for i in range(60):
+        stack.step(1e-3, 1.0e6 if i >= 10 else 0.0, W720, 0.25)
+        lists = stack.joint_lists()
+        for values, as_list in zip(stack.joint_values(), lists):
+            assert as_list == values.tolist()
+    assert stack.joint_lists() is lists               # not rebuilt while the stack holds still
+    stack.step(1e-3, 0.0, W720, 0.25)                 # released: the stack moves
+    assert stack.joint_lists() is not lists

@@ -1,7 +1,8 @@
 """Plate-stack truth of the DDS ``clutch_plant``: ``truth/plates/<k>`` and ``truth/temperature_field/<k>``.
 
 For every element of the plant with a resolved plate stack (a ``stacked_wet_pack``,
-recognised by its ``plate_joints()``) the plant publishes, exactly as the
+recognised by its ``plate_joints()``; published from ``plate_joint_lists()``, the same
+values built once per integrated stack step) the plant publishes, exactly as the
 in-process runner writes them (:mod:`clutch_twin.bench.recording`; names, types
 and rates from :func:`clutch_twin.bag.topics.plate_topics`):
 
@@ -69,7 +70,7 @@ class PlateTruth:
             self._stepped += 1
         field = (self._stepped if self._stepped else index) % self.field_every == 0
         for k, el, enc, plates_pub, field_pub in self._packs:
-            _, pos, vel, eff = el.plate_joints()
+            pos, vel, eff = el.plate_joint_lists()
             plates_pub.publish(enc.encode(stamp_ns, pos, vel, eff))
             if field:
                 field_pub.publish(encode_image_32fc1(stamp_ns, el.temperature_field(), k))

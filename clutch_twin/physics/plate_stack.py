@@ -277,6 +277,7 @@ class PlateStack:
         self._names: list[str] | None = None
         self._ev: tuple | None = None       # force evaluation at the accepted state
         self._joint_values: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._joint_lists: tuple[list[float], list[float], list[float]] | None = None
         self.x = np.zeros(n)
         self.v = np.zeros(n)
         # start at rest: the piston pressed onto its stop by the spring preload
@@ -606,10 +607,22 @@ class PlateStack:
         gaps: gap [m], gap rate [m/s], film force [N]; contacts: penetration
         [m], penetration rate [m/s], contact force [N].
         """
+        pos, vel, eff = self._joint_arrays()
+        return pos.copy(), vel.copy(), eff.copy()
+
+    def _joint_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if self._joint_values is None:       # unchanged while the stack is not integrated
             pos = np.concatenate((self.x, self.gap, np.maximum(-self.gap, 0.0)))
             vel = np.concatenate((self.v, self.gap_rate, -self.gap_rate))
             eff = np.concatenate((self.net_force, self.film_force, self.contact_force))
             self._joint_values = (pos, vel, eff)
-        pos, vel, eff = self._joint_values
-        return pos.copy(), vel.copy(), eff.copy()
+            self._joint_lists = None
+        return self._joint_values
+
+    def joint_lists(self) -> tuple[list[float], list[float], list[float]]:
+        """:meth:`joint_values` as lists, built once per integrated step (a publisher's
+        fast path: the same lists are returned until the stack moves; do not modify)."""
+        arrays = self._joint_arrays()
+        if self._joint_lists is None:
+            self._joint_lists = tuple(a.tolist() for a in arrays)
+        return self._joint_lists

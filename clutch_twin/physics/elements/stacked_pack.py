@@ -159,6 +159,10 @@ class StackedWetPack(FrictionElement):
         pos, vel, eff = self.stack.joint_values()
         return self.stack.joint_names(), pos, vel, eff
 
+    def plate_joint_lists(self) -> tuple[list[float], list[float], list[float]]:
+        """Position, velocity, effort of :meth:`plate_joints` as lists (shared, read-only)."""
+        return self.stack.joint_lists()
+
     def temperature_field(self) -> np.ndarray:
         """Steel-plate field (nr, nz) [degC], rows from the inner radius."""
         return self.field.temperature
