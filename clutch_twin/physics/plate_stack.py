@@ -69,6 +69,12 @@ squeeze film while no friction gap is open.  BDF2 is A-stable and damps the
 sub-millisecond contact modes (k_lin ~ 4e7 N/m on 0.3 kg, with c_max = 2e4 N*s/m)
 instead of ringing with them; ``test_plate_stack`` shows the step-size
 convergence of separation time and peak speed.
+
+The same step runs compiled (numba) when available
+(:mod:`clutch_twin.physics.plate_stack_kernel`: numpy's per-call overhead on these
+15-element arrays, not the arithmetic, dominated); this module's numpy step is kept
+(``kernel="numpy"``, ``CLUTCH_TWIN_NUMBA=0``), takes over from a compiled step whose
+Newton iteration fails (it halves the step) and is tested equal to it.
 """
 from __future__ import annotations
 

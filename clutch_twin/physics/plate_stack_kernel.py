@@ -278,12 +278,15 @@ def step_kernel(n_sub, h, hist_h, x, v, xm, vm, par, mass, k_body, c_body, splin
                 break
             dmax = 0.0
             vmax = 0.0
+            finite = True
             for i in range(n):
                 if abs(rhs[i]) > dmax:
                     dmax = abs(rhs[i])
                 if abs(vn[i]) > vmax:
                     vmax = abs(vn[i])
-            if dmax <= 1e-7 + 1e-6 * vmax:
+                if rhs[i] != rhs[i] or vn[i] != vn[i]:
+                    finite = False      # NaN: not converged (as numpy's max and <= give)
+            if finite and dmax <= 1e-7 + 1e-6 * vmax:
                 ok = True
                 break
             for i in range(n):
