@@ -238,7 +238,8 @@ def main() -> None:
     for label, (w, c, total) in (("cold numba cache (compiles the kernel)", cold),
                                  ("warm numba cache", warm), ("numpy stack", nonumba)):
         print(f"separation.yaml, one run in a fresh process, {label}: RTF {w:.1f} (CPU-time RTF "
-              f"{c:.1f}; {total:.1f} counting the imports)")
+              f"{c:.1f}; {total:.1f} counting the imports and building the bench, where the "
+              f"kernel compiles or loads from the cache)")
     if args.separation_only:
         return
     dry_cfg = ROOT / "config" / "dry_clutch_rig.yaml"
