@@ -119,5 +119,7 @@ def test_analyze_separation_works_on_the_launch_bag_with_the_in_process_figures(
     want, got = figures
     assert got["separation_time"] > 0.0 and math.isfinite(got["separation_time"])
     for key in ("separation_time", "max_separation_speed_mm_s", "torque_peak",
-                "mean_contact_stress", "temperature_rise", "temperature_spread"):
+                "mean_contact_stress", "temperature_rise", "temperature_spread",
+                "shaft_torque_peak", "shaft_oscillation_amplitude"):
         assert got[key] == pytest.approx(want[key], rel=1e-6), key
+    assert got["shaft_oscillation"] == want["shaft_oscillation"]
