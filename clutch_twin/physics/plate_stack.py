@@ -69,132 +69,30 @@ squeeze film while no friction gap is open.  BDF2 is A-stable and damps the
 sub-millisecond contact modes (k_lin ~ 4e7 N/m on 0.3 kg, with c_max = 2e4 N*s/m)
 instead of ringing with them; ``test_plate_stack`` shows the step-size
 convergence of separation time and peak speed.
+
+The same step runs compiled (numba) when available
+(:mod:`clutch_twin.physics.plate_stack_kernel`: numpy's per-call overhead on these
+15-element arrays, not the arithmetic, dominated); this module's numpy step is kept
+(``kernel="numpy"``, ``CLUTCH_TWIN_NUMBA=0``), takes over from a compiled step whose
+Newton iteration fails (it halves the step) and is tested equal to it.  The
+parameters (:class:`StackParams`, the ADAMS unit conversion) live in
+:mod:`clutch_twin.physics.stack_params`.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from types import SimpleNamespace
 
 import numpy as np
 from scipy.linalg.lapack import dgtsv as _gtsv
 
-from clutch_twin.physics.params import ParamError, check_bounds, param
+from clutch_twin.physics.params import ParamError, check_bounds
+from clutch_twin.physics.plate_stack_kernel import PAR_NAMES, compiled_step
+from clutch_twin.physics.stack_params import (ADAMS_DAMPING_SI, ADAMS_PENETRATION_SI,
+                                              ADAMS_STIFFNESS_SI, StackParams, adams_to_si)
 
-__all__ = ["StackParams", "PlateStack", "ADAMS_STIFFNESS_SI", "adams_to_si"]
-
-
-def adams_to_si(stiffness_nmm: float, exponent: float, damping_nmm: float,
-                penetration_mm: float) -> tuple[float, float, float]:
-    """ADAMS IMPACT parameters in N-mm-s to SI: ``(K [N/m^e], c [N*s/m], d_max [m])``."""
-    return stiffness_nmm * 1000.0 ** exponent, damping_nmm * 1000.0, penetration_mm * 1e-3
-
-
-ADAMS_STIFFNESS_SI, ADAMS_DAMPING_SI, ADAMS_PENETRATION_SI = adams_to_si(1.0e5, 2.2, 20.0, 0.1)
-
-
-@dataclass
-class StackParams:
-    """Plate-stack parameters of one pack (config section ``clutch_plant.<k>.stack``)."""
-
-    steel_plates: int = param(7, "-", "number of steel plates (stack starts and ends with steel)", min=1)
-    friction_plates: int = param(6, "-", "number of friction plates", min=1)
-    steel_plate_mass: float = param(0.680, "kg", "mass of one steel plate (PHYSICS 3.2)",
-                                    min=0.0, min_exclusive=True)
-    friction_plate_mass: float = param(0.292, "kg", "mass of one friction plate (PHYSICS 3.2)",
-                                       min=0.0, min_exclusive=True)
-    piston_mass: float = param(0.5, "kg", "piston mass [ASSUMED]", min=0.0, min_exclusive=True)
-    piston_damping: float = param(200.0, "N*s/m", "piston seal damping [ASSUMED]", min=0.0)
-    piston_area: float = param(4.0e-3, "m^2", "equivalent piston area A", min=0.0,
-                               min_exclusive=True)
-    spring_stiffness: float = param(1.25e5, "N/m", "return-spring stiffness B", min=0.0,
-                                    min_exclusive=True)
-    spring_preload: float = param(0.012, "m", "return-spring preload displacement y0", min=0.0)
-    r_outer: float = param(0.06545, "m", "outer radius of the friction annulus", min=0.0,
-                           min_exclusive=True)
-    r_inner: float = param(0.0505, "m", "inner radius of the friction annulus", min=0.0,
-                           min_exclusive=True)
-    nominal_gap: float = param(0.5e-3, "m", "rest gap delta_0 of every friction interface "
-                               "(ADAMS runs: 0.50 mm)", min=0.0, min_exclusive=True)
-    piston_clearance: float = param(0.0, "m", "rest gap piston | first steel plate", min=0.0)
-    end_clearance: float = param(0.0, "m", "rest gap last steel plate | reaction plate", min=0.0)
-    contact_stiffness: float = param(ADAMS_STIFFNESS_SI, "N/m^e", "ADAMS IMPACT stiffness "
-                                     "(1.0e5 N/mm^2.2 = 3.981e11 N/m^2.2)", min=0.0,
-                                     min_exclusive=True)
-    contact_exponent: float = param(2.2, "-", "ADAMS IMPACT force exponent", min=1.0)
-    contact_damping: float = param(ADAMS_DAMPING_SI, "N*s/m", "ADAMS IMPACT maximum damping "
-                                   "(20 N*s/mm)", min=0.0)
-    contact_penetration: float = param(ADAMS_PENETRATION_SI, "m", "penetration at which the "
-                                       "damping reaches its maximum (0.1 mm)", min=0.0,
-                                       min_exclusive=True)
-    plate_stiffness: float = param(1.0e3, "N/m", "axial restoring stiffness of each plate to "
-                                   "its initial position [ASSUMED]", min=0.0, min_exclusive=True)
-    damping_ratio: float = param(1.0, "-", "damping ratio zeta of each plate on its restoring "
-                                 "stiffness, c = 2*zeta*sqrt(k*m) (study: 0.729-2.297)", min=0.0)
-    viscosity: float = param(0.07, "Pa*s", "dynamic viscosity of the oil (study: 0.05-0.09)",
-                             min=0.0)
-    lift_coefficient: float = param(4.0, "-", "C_L of the hydrodynamic lift C_L*eta*dV*A/h "
-                                    "[ASSUMED; calibrated to the viscosity trend]", min=0.0)
-    squeeze_factor: float = param(0.01, "-", "fraction of the flat-annulus squeeze film that "
-                                  "acts (groove relief) [ASSUMED]", min=0.0)
-    min_film: float = param(5.0e-5, "m", "film thickness floor (composite roughness); the "
-                            "film ramps in over 0..min_film [ASSUMED]", min=0.0, min_exclusive=True)
-    cavitation_pressure: float = param(1.0e5, "Pa", "largest suction of an opening film "
-                                       "(cavitation) [ASSUMED]", min=0.0, min_exclusive=True)
-    spline_friction: float = param(0.1, "-", "friction coefficient of the plate splines "
-                                   "[ASSUMED]", min=0.0)
-    steel_spline_radius: float = param(0.0664, "m", "spline radius of the steel plates (OD)",
-                                       min=0.0, min_exclusive=True)
-    friction_spline_radius: float = param(0.0505, "m", "spline radius of the friction plates "
-                                          "(ID)", min=0.0, min_exclusive=True)
-    spline_velocity: float = param(1.0e-2, "m/s", "velocity scale of the smoothed spline "
-                                   "friction", min=0.0, min_exclusive=True)
-    substeps: int = param(2, "-", "integration steps per call (per 1 ms device period)", min=1)
-
-    def check(self) -> None:
-        """Cross-field rules: geometry and a stack that starts and ends with steel."""
-        if not self.r_outer > self.r_inner:
-            raise ParamError("r_inner", f"must be smaller than r_outer ({self.r_outer:g} m), "
-                                        f"got {self.r_inner:g} m")
-        for key in ("steel_plates", "friction_plates", "substeps"):
-            value = getattr(self, key)
-            if isinstance(value, bool) or value != int(value):
-                raise ParamError(key, f"must be a whole number, got {value!r}")
-        if self.steel_plates != self.friction_plates + 1:
-            raise ParamError("steel_plates", f"a stack of {self.friction_plates} friction plates "
-                             f"needs {self.friction_plates + 1} steel plates (steel at both "
-                             f"ends), got {self.steel_plates}")
-
-    # geometry ---------------------------------------------------------------------------
-    @property
-    def face_area(self) -> float:
-        """Area of one friction face [m²]."""
-        return math.pi * (self.r_outer ** 2 - self.r_inner ** 2)
-
-    @property
-    def mean_radius(self) -> float:
-        """Uniform-pressure mean friction radius r_m [m] (PHYSICS 2.3)."""
-        ro, ri = self.r_outer, self.r_inner
-        return (2.0 / 3.0) * (ro ** 3 - ri ** 3) / (ro ** 2 - ri ** 2)
-
-    @property
-    def squeeze_geometry(self) -> float:
-        """``G = ro^4 - ri^4 - (ro^2 - ri^2)^2/ln(ro/ri)`` [m^4] of the squeeze film."""
-        ro, ri = self.r_outer, self.r_inner
-        return ro ** 4 - ri ** 4 - (ro ** 2 - ri ** 2) ** 2 / math.log(ro / ri)
-
-    @property
-    def drag_geometry(self) -> float:
-        """``pi*(ro^4 - ri^4)/2`` [m^4]: drag torque per surface = this*eta*dw/h."""
-        return math.pi * (self.r_outer ** 4 - self.r_inner ** 4) / 2.0
-
-
-def _step3(x: np.ndarray, h: float) -> tuple[np.ndarray, np.ndarray]:
-    """ADAMS cubic ``step(x; 0, 0, h, 1)`` and its derivative, elementwise."""
-    u = np.minimum(np.maximum(x * (1.0 / h), 0.0), 1.0)
-    s = u * u * (3.0 - 2.0 * u)
-    ds = np.where((x > 0.0) & (x < h), 6.0 * u * (1.0 - u) / h, 0.0)
-    return s, ds
+__all__ = ["StackParams", "PlateStack", "ADAMS_STIFFNESS_SI", "ADAMS_DAMPING_SI",
+           "ADAMS_PENETRATION_SI", "adams_to_si", "StackConvergenceError"]
 
 
 class StackConvergenceError(RuntimeError):
@@ -223,8 +121,13 @@ class PlateStack:
     QUIET_SPEED = 1.0e-7      # m/s
     QUIET_FORCE = 1.0e-3      # N
 
-    def __init__(self, params: StackParams) -> None:
+    def __init__(self, params: StackParams, kernel: str = "auto") -> None:
+        """``kernel``: ``"numba"`` (the compiled step of :mod:`plate_stack_kernel`),
+        ``"numpy"`` (this module's), ``"auto"`` (numba when installed and not disabled
+        by ``CLUTCH_TWIN_NUMBA=0``)."""
         check_bounds(params)
+        if kernel not in ("auto", "numba", "numpy"):
+            raise ValueError(f"kernel must be 'auto', 'numba' or 'numpy', got {kernel!r}")
         p = self.params = params
         nf = int(p.friction_plates)
         self.n_plates = 2 * nf + 1
@@ -271,6 +174,7 @@ class PlateStack:
         self._names: list[str] | None = None
         self._ev: tuple | None = None       # force evaluation at the accepted state
         self._joint_values: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._joint_lists: tuple[list[float], list[float], list[float]] | None = None
         self.x = np.zeros(n)
         self.v = np.zeros(n)
         # start at rest: the piston pressed onto its stop by the spring preload
@@ -290,6 +194,22 @@ class PlateStack:
         self._quiet = False
         self._last_inputs = (0.0, 0.0, 0.0)
         self._update_outputs(0.0, 0.0)
+        self._kernel = compiled_step() if kernel != "numpy" else None
+        if kernel == "numba" and self._kernel is None:
+            raise RuntimeError("plate stack: kernel 'numba' asked for, but numba is not "
+                               "installed or CLUTCH_TWIN_NUMBA=0")
+        if self._kernel is not None:
+            c = self._c
+            vals = dict(vars(c), sq=self._sq, r_m=self._r_m, drag_geo=self._drag_geo)
+            self._par = np.array([float(vals[k]) for k in PAR_NAMES])
+            self._spline_k1 = np.ascontiguousarray(self._spline_k, dtype=float)
+            z = self.z
+            self._kbuf = tuple(np.zeros(k) for k in (n, n, n, n, n, z, z, z, z, z, z))
+
+    @property
+    def kernel(self) -> str:
+        """The step in use: ``"numba"`` or ``"numpy"``."""
+        return "numba" if self._kernel is not None else "numpy"
 
     # ------------------------------------------------------------------ forces
     @property
@@ -458,7 +378,12 @@ class PlateStack:
         n_sub = int(self.params.substeps)
         h = dt / n_sub
         t_start = self.time
-        for _ in range(n_sub):
+        done = self._step_compiled(n_sub, h, dw, mu) if self._kernel is not None else 0
+        if done == n_sub:
+            self.time = t_start + dt
+            self._quiet = self._kmax[0] < self.QUIET_SPEED and self._kmax[1] < self.QUIET_FORCE
+            return self.torque
+        for _ in range(done, n_sub):
             self._advance(h)
             self._update_outputs(dw, mu)
             self.contact_work += abs(self.contact_torque * dw) * h
@@ -471,6 +396,46 @@ class PlateStack:
         self._quiet = (float(np.max(np.abs(self.v))) < self.QUIET_SPEED
                        and float(np.max(np.abs(self.net_force))) < self.QUIET_FORCE)
         return self.torque
+
+    def _step_compiled(self, n_sub: int, h: float, dw: float, mu: float) -> int:
+        """The first substeps by the compiled kernel; returns how many it did (the rest,
+        from a step whose Newton iteration failed, go to :meth:`_advance`)."""
+        x, v, xm, vm, net, gap, gap_rate, fc, ff, itq, dtk = self._kbuf
+        x[:] = self.x
+        v[:] = self.v
+        hist = self._hist
+        if hist is not None:
+            xm[:] = hist[0]
+            vm[:] = hist[1]
+            hist_h = hist[2]
+        else:
+            hist_h = 0.0
+        cap = self._spline_cap.copy()
+        (done, hist_h, c_work, d_work, ct, dt_, drag_coef, h_min, clamp, max_v, max_net,
+         _) = self._kernel(
+            n_sub, h, hist_h, x, v, xm, vm, self._par, self.mass, self._k_body,
+            self._c_body, self._spline_k1, self._g0, cap, self.pressure, self._eta,
+            self._dv, float(dw), float(mu), self.contact_work, self.drag_work,
+            net, gap, gap_rate, fc, ff, itq, dtk)
+        if done == 0:
+            return 0
+        self.contact_work, self.drag_work = c_work, d_work
+        self._drag_coef, self.clamp_force = drag_coef, clamp
+        self._kmax = (max_v, max_net)
+        self.time += done * h
+        self.x, self.v = x.copy(), v.copy()
+        self._hist = (xm.copy(), vm.copy(), hist_h)
+        self._ev = None
+        self._spline_cap = cap
+        self.net_force = net.copy()
+        self.gap, self.gap_rate = gap.copy(), gap_rate.copy()
+        self.contact_force, self.film_force = fc.copy(), ff.copy()
+        self.interface_torque, self.drag_torque_k = itq.copy(), dtk.copy()
+        self._h_min_now = h_min
+        self._joint_values = None
+        self.contact_torque, self.drag_torque = ct, dt_
+        self.torque = ct + dt_
+        return done
 
     def _skip_ok(self, pressure: float, dw: float, mu: float) -> bool:
         p0, w0, mu0 = self._last_inputs
@@ -541,10 +506,22 @@ class PlateStack:
         gaps: gap [m], gap rate [m/s], film force [N]; contacts: penetration
         [m], penetration rate [m/s], contact force [N].
         """
+        pos, vel, eff = self._joint_arrays()
+        return pos.copy(), vel.copy(), eff.copy()
+
+    def _joint_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         if self._joint_values is None:       # unchanged while the stack is not integrated
             pos = np.concatenate((self.x, self.gap, np.maximum(-self.gap, 0.0)))
             vel = np.concatenate((self.v, self.gap_rate, -self.gap_rate))
             eff = np.concatenate((self.net_force, self.film_force, self.contact_force))
             self._joint_values = (pos, vel, eff)
-        pos, vel, eff = self._joint_values
-        return pos.copy(), vel.copy(), eff.copy()
+            self._joint_lists = None
+        return self._joint_values
+
+    def joint_lists(self) -> tuple[list[float], list[float], list[float]]:
+        """:meth:`joint_values` as lists, built once per integrated step (a publisher's
+        fast path: the same lists are returned until the stack moves; do not modify)."""
+        arrays = self._joint_arrays()
+        if self._joint_lists is None:
+            self._joint_lists = tuple(a.tolist() for a in arrays)
+        return self._joint_lists
