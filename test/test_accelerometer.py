@@ -2,12 +2,13 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
 from clutch_twin.analysis.judder_indicators import spectrum
-from clutch_twin.physics.accelerometer import Accelerometer, AccelerometerParams
+from clutch_twin.physics.accelerometer import Accelerometer, AccelerometerParams, StateFilter
 
 
 def drive(acc: Accelerometer, seconds: float, alpha, w_spider: float = 0.0,
@@ -81,3 +82,45 @@ def test_same_seed_same_noise() -> None:
         runs.append(drive(acc, 0.1, lambda t: 0.0)[1])
     np.testing.assert_array_equal(runs[0], runs[1])
     assert runs[0].std() == pytest.approx(0.02, rel=0.2)
+
+
+@pytest.mark.parametrize("zeta", [0.0, 0.08, 1.0, 5.0])
+@pytest.mark.parametrize("sizes", [[300], [1, 2, 700, 5], [257, 256, 1000]])
+def test_block_filter_equals_the_sample_by_sample_recursion(zeta: float, sizes: list[int]) -> None:
+    acc = Accelerometer(AccelerometerParams(damping_ratio=zeta))
+    ref = acc._filter
+    fast = StateFilter(ref.a, ref.b, ref.c, ref.d)
+    f = np.random.default_rng(1).standard_normal(sum(sizes)) * 40.0
+    edges = np.cumsum([0] + sizes)
+    got = np.concatenate([fast.run(f[a:b]) for a, b in zip(edges[:-1], edges[1:])])
+    want = ref.run_scalar(f)
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-10 * np.abs(want).max())
+    np.testing.assert_allclose(fast.state, ref.state, rtol=1e-9, atol=1e-18)
+
+
+def test_block_filter_equals_the_transfer_function_form() -> None:
+    # the same oscillator as scipy's lfilter of its transfer function (the former implementation)
+    from scipy.signal import lfilter, ss2tf
+    acc = Accelerometer(AccelerometerParams())
+    flt = acc._filter
+    num, den = ss2tf(flt.a, flt.b.reshape(2, 1), flt.c.reshape(1, 2), np.array([[flt.d]]))
+    f = np.sin(np.arange(5000) * 0.17) * 30.0 + np.random.default_rng(2).standard_normal(5000)
+    want = lfilter(num[0], den, f)
+    got = np.concatenate([flt.run(f[i:i + 256]) for i in range(0, len(f), 256)])
+    np.testing.assert_allclose(got, want, rtol=0, atol=1e-11 * np.abs(want).max())
+
+
+def test_the_model_does_not_import_scipy_signal() -> None:
+    # scipy.signal costs about 0.5 s to import: a one-cycle dyno run is ~1.5 s
+    import subprocess
+    import sys
+    code = ("import sys, math\n"
+            "from clutch_twin.physics.accelerometer import Accelerometer, AccelerometerParams\n"
+            "a = Accelerometer(AccelerometerParams())\n"
+            "for k in range(200): a.advance(k * 1e-3, 1.0, 10.0, 0.01 * k, 20.0, 0.02 * k)\n"
+            "assert len(a.flush()[0]) > 0\n"
+            "print('scipy.signal' in sys.modules)\n")
+    repo = Path(__file__).resolve().parents[1]
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True,
+                         cwd=repo)
+    assert out.stdout.strip() == "False"

@@ -23,8 +23,9 @@ period; the samples at ``sample_rate`` are produced in batches of periods
 (:meth:`~Accelerometer.flush` at the end), with the forcing interpolated
 linearly between the periods, through the oscillator's exact first-order-hold
 discretisation at ``1/sample_rate`` (exact for that piecewise-linear forcing),
-written as one linear filter (``scipy.signal.lfilter``, state kept between
-batches).  Angles must be
+written as one linear state-space filter (:class:`StateFilter`: a batch at a time,
+vectorised through tabulated powers of the transition matrix, state kept between
+batches; no ``scipy.signal``, whose import alone costs about 0.5 s).  Angles must be
 unwrapped (continuous shaft positions [rad]).
 """
 from __future__ import annotations
@@ -37,7 +38,7 @@ import numpy as np
 
 from clutch_twin.physics.params import check_bounds, param
 
-__all__ = ["AccelerometerParams", "Accelerometer"]
+__all__ = ["AccelerometerParams", "Accelerometer", "StateFilter"]
 
 _EMPTY = np.zeros(0)
 
@@ -99,12 +100,7 @@ class Accelerometer:
         # z = x - G2 f  ->  z[k+1] = Ad z + (Ad G2 + G1 - G2) f,  y = -C z + (1/m - C G2) f
         c = np.array([self._k_over_m, self._c_over_m])
         bz = self._ad @ self._g2 + self._g1 - self._g2
-        from scipy.signal import lfilter, ss2tf   # here: scipy.signal costs ~1 s to import
-        self._lfilter = lfilter
-        num, den = ss2tf(self._ad, bz.reshape(2, 1), -c.reshape(1, 2),
-                         np.array([[1.0 / p.housing_mass - c @ self._g2]]))
-        self._b, self._a = num[0], den
-        self._zi = np.zeros(max(len(self._a), len(self._b)) - 1)
+        self._filter = StateFilter(self._ad, bz, -c, 1.0 / p.housing_mass - c @ self._g2)
         self._queue: list[tuple[float, ...]] = []
         self._next_sample: float | None = None
         self.batch = 50
@@ -167,7 +163,7 @@ class Accelerometer:
                  * np.cos(np.interp(ts, tp, arr[:, 3]) + self._phase)
                  + p.drive_unbalance * np.interp(ts, tp, arr[:, 4]) ** 2
                  * np.cos(np.interp(ts, tp, arr[:, 5]) + self._phase))
-        acc, self._zi = self._lfilter(self._b, self._a, force, zi=self._zi)
+        acc = self._filter.run(force)
         self.t = float(ts[-1])
         if p.noise_sigma > 0.0:
             acc = acc + p.noise_sigma * self._noise(len(acc))
@@ -185,3 +181,63 @@ class Accelerometer:
         out = self._buf[self._buf_i:self._buf_i + n]
         self._buf_i += n
         return out
+
+
+class StateFilter:
+    """Discrete LTI filter ``z[k+1] = A z[k] + b f[k]``, ``y[k] = c.z[k] + d f[k]`` (state z,
+    starting at 0 and kept between calls), run a block of samples at a time.
+
+    Within a sub-block of at most ``length`` samples from state ``z0``:
+    ``z[k] = A^k (z0 + sum_{j<k} A^-(j+1) b f[j])``, one cumulative sum over tabulated
+    ``A^k`` and ``A^-(j+1) b``.  ``length`` is the largest (at most ``max_length``) for
+    which ``|A^-length|`` stays below ``max_growth``, which bounds the rounding error to
+    about ``max_growth`` ulps of the largest term (a heavily damped ``A`` gets short
+    sub-blocks, down to one sample).  Equal, to rounding, to the sample-by-sample recursion
+    (:meth:`run_scalar`, which the tests compare it with).
+    """
+
+    def __init__(self, a: np.ndarray, b: np.ndarray, c: np.ndarray, d: float, *,
+                 max_length: int = 512, max_growth: float = 1.0e4) -> None:
+        a = np.asarray(a, dtype=float)
+        self.a, self.b, self.c, self.d = a, np.asarray(b, dtype=float), np.asarray(c, float), d
+        n = a.shape[0]
+        inv = np.linalg.inv(a)
+        rho = float(np.abs(np.linalg.eigvals(inv)).max())     # growth of A^-k per sample
+        length = max_length if rho <= 1.0 else int(math.log(max_growth) / math.log(rho))
+        self.length = max(1, min(max_length, length))
+        pw, ipw = [np.eye(n)], [np.eye(n)]
+        for _ in range(self.length):
+            ipw.append(ipw[-1] @ inv)
+            pw.append(pw[-1] @ a)
+        self._pow = np.array(pw)                              # A^k, k = 0..length
+        self._u = np.array([m @ self.b for m in ipw[1:]])     # A^-(j+1) b, j < length
+        self.state = np.zeros(n)
+
+    def run(self, f: np.ndarray) -> np.ndarray:
+        """Outputs ``y`` for the inputs ``f`` (1-D); advances the state."""
+        f = np.asarray(f, dtype=float)
+        y = np.empty(len(f))
+        z0 = self.state
+        L = self.length
+        for s in range(0, len(f), L):
+            fs = f[s:s + L]
+            m = len(fs)
+            acc = np.empty((m + 1, len(z0)))
+            acc[0] = z0
+            np.cumsum(self._u[:m] * fs[:, None], axis=0, out=acc[1:])
+            acc[1:] += z0
+            z = np.einsum("kij,kj->ki", self._pow[:m + 1], acc)
+            y[s:s + m] = z[:m] @ self.c + self.d * fs
+            z0 = z[m]
+        self.state = z0
+        return y
+
+    def run_scalar(self, f: np.ndarray) -> np.ndarray:
+        """The same outputs, one sample at a time (the reference of :meth:`run`)."""
+        y = np.empty(len(f))
+        z = self.state
+        for k, fk in enumerate(np.asarray(f, dtype=float)):
+            y[k] = self.c @ z + self.d * fk
+            z = self.a @ z + self.b * fk
+        self.state = z
+        return y
