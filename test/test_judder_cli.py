@@ -95,6 +95,34 @@ def test_imu_block_matches_rosbags_serialization() -> None:
     assert stamps.tolist() == [1_500_000_123, 7] and acc[:, 2].tolist() == [0.25, -3.0]
 
 
+@pytest.mark.parametrize("frame_id", ["vertical", "horizontal", "x", "abcdefgh"])
+@pytest.mark.parametrize("axes", [1, 3])
+@pytest.mark.parametrize("variance", [0.0, 4.0e-4])
+def test_every_imu_block_row_is_byte_identical_to_rosbags(frame_id: str, axes: int,
+                                                          variance: float) -> None:
+    store = get_typestore(Stores.ROS2_JAZZY)
+    rng = np.random.default_rng(axes)
+    stamps = np.array([0, 7, 1_999_999_999, 2_000_000_000, 1_765_000_000_123_456_789])
+    acc = rng.standard_normal((len(stamps), 3)) * 100.0 if axes == 3 else \
+        np.array([0.0, -0.0, 1e-310, -489.9, 3.25])
+    rows = encode_imu_block(stamps, acc, frame_id, variance=variance)
+    Imu = store.types[IMU_TYPE]
+    Header = store.types["std_msgs/msg/Header"]
+    Time = store.types["builtin_interfaces/msg/Time"]
+    Quat = store.types["geometry_msgs/msg/Quaternion"]
+    Vec = store.types["geometry_msgs/msg/Vector3"]
+    unknown = np.zeros(9)
+    unknown[0] = -1.0
+    for k, st in enumerate(stamps.tolist()):
+        xyz = acc[k] if axes == 3 else (0.0, 0.0, acc[k])
+        msg = Imu(Header(Time(st // 1_000_000_000, st % 1_000_000_000), frame_id),
+                  Quat(0.0, 0.0, 0.0, 0.0), unknown, Vec(0.0, 0.0, 0.0), unknown,
+                  Vec(*map(float, xyz)), np.diag([variance] * 3).ravel())
+        assert rows[k].tobytes() == store.serialize_cdr(msg, IMU_TYPE), (k, st)
+    again = encode_imu_block(stamps[:2], acc[:2], frame_id, variance=variance)
+    assert again.tobytes() == rows[:2].tobytes()          # the cached template is untouched
+
+
 def test_reader_decodes_imu_topics_with_the_fast_path(synthetic_bag: Path) -> None:
     from clutch_twin.bag.reader import read_topics
     td = read_topics(synthetic_bag, ["sensors/acceleration/vertical"])["sensors/acceleration/vertical"]

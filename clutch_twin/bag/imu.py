@@ -13,6 +13,7 @@ are marked unknown (covariance[0] = -1, REP 145).
 """
 from __future__ import annotations
 
+import functools
 import struct
 
 import numpy as np
@@ -38,35 +39,42 @@ def imu_size(frame_id: str) -> int:
     return _layout(frame_id)[1] + 8 * _N_DOUBLES
 
 
+@functools.lru_cache(maxsize=32)
+def _template(frame_id: str, variance: float) -> tuple[np.ndarray, int]:
+    """One message's bytes with stamp 0 and zero acceleration, and the doubles' offset."""
+    head, off = _layout(frame_id)
+    doubles = np.zeros(_N_DOUBLES, dtype="<f8")
+    doubles[4] = -1.0                         # orientation unknown
+    doubles[4 + 9 + 3] = -1.0                 # angular velocity unknown
+    for i in (0, 4, 8):
+        doubles[_ACC + 3 + i] = variance
+    row = np.frombuffer(_ENCAP + b"\x00" * 8 + head + doubles.tobytes(), dtype=np.uint8).copy()
+    row.flags.writeable = False
+    return row, off
+
+
 def encode_imu_block(stamps_ns: np.ndarray, accel: np.ndarray, frame_id: str,
                      variance: float = 0.0) -> np.ndarray:
     """``(N, size)`` uint8 rows of Imu messages with ``linear_acceleration = (0, 0, accel)``.
 
     ``stamps_ns`` [ns] (N,), ``accel`` [m/s^2] (N,) or (N, 3) for x, y, z;
-    ``variance`` [(m/s^2)^2] goes on the diagonal of the linear covariance.
+    ``variance`` [(m/s^2)^2] goes on the diagonal of the linear covariance.  One byte
+    template per frame id and variance; only the stamps and accelerations are filled in.
     """
     stamps = np.asarray(stamps_ns, dtype=np.int64)
-    acc = np.asarray(accel, dtype=np.float64)
+    acc = np.asarray(accel, dtype="<f8")
     n = len(stamps)
-    head, off = _layout(frame_id)
-    size = off + 8 * _N_DOUBLES
-    out = np.zeros((n, size), dtype=np.uint8)
-    out[:, :4] = np.frombuffer(_ENCAP, np.uint8)
-    sec = (stamps // 1_000_000_000).astype("<i4")
-    nsec = (stamps % 1_000_000_000).astype("<u4")
-    out[:, 4:8] = sec.view(np.uint8).reshape(n, 4)
-    out[:, 8:12] = nsec.view(np.uint8).reshape(n, 4)
-    out[:, 12:12 + len(head)] = np.frombuffer(head, np.uint8)
-    doubles = np.zeros((n, _N_DOUBLES), dtype="<f8")
-    doubles[:, 4] = -1.0                      # orientation unknown
-    doubles[:, 4 + 9 + 3] = -1.0              # angular velocity unknown
+    row, off = _template(frame_id, float(variance))
+    out = np.empty((n, len(row)), dtype=np.uint8)
+    out[:] = row
+    sec, nsec = np.divmod(stamps, 1_000_000_000)
+    out[:, 4:8] = sec.astype("<i4").view(np.uint8).reshape(n, 4)
+    out[:, 8:12] = nsec.astype("<u4").view(np.uint8).reshape(n, 4)
+    a = off + 8 * _ACC
     if acc.ndim == 1:
-        doubles[:, _ACC + 2] = acc
+        out[:, a + 16:a + 24] = np.ascontiguousarray(acc).view(np.uint8).reshape(n, 8)
     else:
-        doubles[:, _ACC:_ACC + 3] = acc
-    for i in (0, 4, 8):
-        doubles[:, _ACC + 3 + i] = variance
-    out[:, off:] = doubles.view(np.uint8).reshape(n, 8 * _N_DOUBLES)
+        out[:, a:a + 24] = np.ascontiguousarray(acc).view(np.uint8).reshape(n, 24)
     return out
 
 
