@@ -147,8 +147,10 @@ def launch_plan(config: str | os.PathLike[str], program: str | os.PathLike[str] 
         from clutch_twin.programs.schema import load_program
 
         program_path = Path(program).resolve()
-        load_program(program_path, packs)
+        steps = load_program(program_path, packs).steps
         params["controller"]["program"] = str(program_path)
+        if "recorder" in params and not all(s.log for s in steps):
+            params["recorder"]["program"] = str(program_path)   # log_every: unlogged cycles
     record_path = None
     if record is not None:
         if storage not in ("mcap", "sqlite3"):

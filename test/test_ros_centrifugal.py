@@ -162,3 +162,69 @@ def test_lockstep_over_dds_equals_the_in_process_run(tmp_path, ros_env):
     # engaged and sliding: the compared rows include the shoes' friction torque
     assert np.abs(b[:, -1]).max() > 1.0
     assert err < 1e-6, f"lockstep truth differs from the in-process run by {err} (shift {shift})"
+
+
+#: three short cycles, the second unlogged (log_every 3: cycles 1 and 3 are recorded)
+GATED = """\
+name: judder_gated
+description: three short cycles, cycle 2 unlogged (log_every 3; DDS recorder test)
+steps:
+  - name: idle
+    set: {motor_speed: 172.788, load_motor_torque: 2.2}
+    wait: {time: 0.3}
+  - repeat: 3
+    name: cycle
+    log_every: 3
+    steps:
+      - name: ramp
+        set: {motor_speed: {ramp_to: 420.97, duration: 0.6}, load_motor_torque: 2.2}
+        wait: {time: 0.6}
+      - name: hold
+        wait: {time: 0.6}
+      - name: release
+        set: {motor_speed: {ramp_to: 172.788, duration: 0.3}}
+        wait: {time: 0.3}
+      - name: cool-down
+        set: {load_motor_torque: 6.0}
+        wait: {time: 0.3}
+"""
+ACCEL = "/bench/sensors/acceleration/vertical"
+
+
+def test_lockstep_recorder_leaves_out_the_unlogged_cycle_as_the_in_process_run(tmp_path,
+                                                                               ros_env):
+    program = tmp_path / "gated.yaml"
+    program.write_text(GATED)
+    ref = tmp_path / "inproc"
+    assert main(["run", "--config", str(DYNO), "--program", str(program), "--out", str(ref)]) == 0
+    dds = tmp_path / "dds"
+    code = launch(DYNO, program, record=dds, extra_env=ros_env, startup_timeout=120,
+                  stop_timeout=60, composed=True, lockstep=True, log_dir=tmp_path / "logs")
+    assert code == 0, "the lockstep program did not end done:\n" + _logs(tmp_path / "logs")
+    # cycle 2 runs from 2.1 s to 3.9 s of the program; in-process nothing of it is in the bag
+    ka, _ = truth_rows(ref)
+    assert not ((ka > 2100) & (ka <= 3900)).any()
+    assert len(ka) == 5700 - 1800                        # 1 ms periods, stamps (0, 5.7 s]
+    kb, _ = truth_rows(dds)
+    # over DDS the bench time is a few periods ahead of the program's (the bench holds its
+    # initial state until the first command); the recorder places each switch at the last
+    # truth sample received before the controller's status: the same periods are left out
+    gaps = [(int(kb[g]), int(kb[g + 1])) for g in np.flatnonzero(np.diff(kb) > 1)]
+    assert len(gaps) == 1, f"recorded periods have gaps {gaps}"
+    (lo, hi), = gaps
+    assert 0 <= lo - 2100 <= 4 and 0 <= hi - 3901 <= 4 and abs((hi - 3901) - (lo - 2100)) <= 2, \
+        f"unlogged span {lo}..{hi} ms over DDS, in-process 2100..3901 ms"
+    for lo, hi in ((305, 2095), (3905, 5695)):          # cycles 1 and 3: every period recorded
+        seen = set(kb[(kb >= lo) & (kb <= hi)].tolist())
+        assert seen == set(range(lo, hi + 1)), f"periods of {lo}..{hi} ms missing"
+    assert abs(len(kb[kb <= 5700]) - len(ka)) <= 20
+    acc = np.asarray(read_topics(dds, [ACCEL])[ACCEL].t)
+    assert not ((acc > 2.11) & (acc < 3.89)).any()
+    assert ((acc > 0.5) & (acc < 2.0)).sum() > 5000 and ((acc > 4.0) & (acc < 5.6)).sum() > 5000
+    # the program's record stays whole, and the analysis sees cycles 1 and 3 in both bags
+    names = {m["values"].get("step_name", "") for m in
+             read_topics(dds, ["/bench/controller/status"])["/bench/controller/status"]
+             .fields["messages"]}
+    assert any("[cycle 2/3]" in n for n in names)
+    assert [c["cycle"] for c in cycles(judder(dds))] == [1, 3]
+    assert [c["cycle"] for c in cycles(judder(ref))] == [1, 3]

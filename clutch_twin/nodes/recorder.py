@@ -31,6 +31,10 @@ of Python per message; polling takes a 1 kHz topic for a fifth of that
 (benchmarks/ros_endpoint_cost.py).  The queue (1000 deep) holds 1 s of a
 1 kHz topic, far more than a poll period.
 
+A program with unlogged cycles (parameter ``program``; a repeat block's ``log_every``):
+while it runs their steps, no truth or sensor sample is recorded, as in-process
+(:mod:`clutch_twin.nodes.log_gate`; the commands and ``controller/status`` stay whole).
+
 Timestamps: each message is logged at its **receive time**, the RMW's
 reception timestamp (system clock, ns: the time the sample arrived, not when
 it was taken, so polling adds no timing error), or, when ``use_sim_time`` is
@@ -62,8 +66,10 @@ from clutch_twin.nodes.common import (
     RECORDER_QOS, NodeParamError, declare_dataclass_parameters, log_late, message_class, qos,
     run_node)
 from clutch_twin.nodes.diagnostics import Diagnostics, Report
+from clutch_twin.nodes.log_gate import LogGate
 from clutch_twin.nodes.names import DIAGNOSTICS, DIAGNOSTICS_TYPE, STATUS
 from clutch_twin.physics.params import param
+from clutch_twin.programs.schema import ProgramError, load_program
 
 NODE_NAME = "recorder"
 
@@ -100,6 +106,10 @@ class RecorderParams:
                                     "that appear later", min=0.0, min_exclusive=True, max=10.0)
     poll_period: float = param(0.01, "s", "received messages are taken and written this often",
                                min=0.0, min_exclusive=True, max=0.5)
+    program: str = param("", "-", "the program the controller runs (set by clutch-twin launch "
+                         "when it has unlogged cycles): during the steps a repeat block's "
+                         "log_every leaves unlogged, no truth/sensor sample is recorded "
+                         "(clutch_twin.nodes.log_gate); '' = record every sample")
 
 
 #: s; at shutdown the recorder takes messages until none arrived for DRAIN_QUIET, at most
@@ -153,6 +163,14 @@ class Recorder(Node):
             raise NodeParamError("topics", f"invalid topic name: {exc}") from None
         self._prefix = self.get_namespace().rstrip("/") + "/"
         self._known_types = known
+        self.gate: LogGate | None = None
+        if p.program:
+            try:
+                prog = load_program(p.program, list(p.packs))
+            except ProgramError as exc:
+                raise NodeParamError("program", str(exc)) from None
+            if not all(s.log for s in prog.steps):
+                self.gate = LogGate(prog, self.get_namespace())
         self.output = p.output or default_output()
         try:
             self._bag: BagWriter | None = BagWriter(self.output, storage=p.storage,
@@ -264,6 +282,8 @@ class Recorder(Node):
 
     def poll(self, limit: int = 100_000) -> int:
         """Take and write every message queued on the subscriptions; how many were taken."""
+        if self.gate is not None:
+            return self._poll_gated(limit)
         taken = 0
         for topic, sub in self._subs.items():
             if sub is None:
@@ -283,6 +303,35 @@ class Recorder(Node):
                 self.queue_full[topic] = self.queue_full.get(topic, 0) + 1
             taken += n
         return taken
+
+    def _poll_gated(self, limit: int) -> int:
+        """:meth:`poll` with :attr:`gate`: everything queued is taken first, then written
+        (in the same order) as far as the gate keeps it."""
+        batch: list[tuple[str, str, bytes, Any]] = []
+        for topic, sub in self._subs.items():
+            if sub is None:
+                continue
+            msgtype = self._types[topic]
+            handle = sub.handle
+            n = 0
+            for _ in range(limit):
+                with handle:
+                    got = handle.take_message(sub.msg_type, True)
+                if got is None:
+                    break
+                batch.append((topic, msgtype, got[0], got[1]))
+                n += 1
+            if n >= self._depth.get(topic, limit + 1):
+                self.queue_full[topic] = self.queue_full.get(topic, 0) + 1
+        if not batch:
+            return 0
+        now = self.get_clock().now().nanoseconds
+        keep = self.gate.keep([(t, m, d, int(i.get("received_timestamp") or 0)
+                                if isinstance(i, dict) else 0, now) for t, m, d, i in batch])
+        for (topic, msgtype, data, info), ok in zip(batch, keep):
+            if ok:
+                self._record(topic, msgtype, data, info)
+        return len(batch)
 
     # -- writing -----------------------------------------------------------
 
@@ -327,8 +376,10 @@ class Recorder(Node):
             bag, self._bag = self._bag, None
             bag.close()
         total = sum(self.counts.values())
+        gated = (f"; {self.gate.dropped} sample(s) of unlogged cycles left out (log_every)"
+                 if self.gate is not None else "")
         log_late(self, f"recorded {total} message(s) on {len(self.counts)} topic(s) "
-                       f"into {self.output}")
+                       f"into {self.output}{gated}")
 
     def drain(self, quiet: float = DRAIN_QUIET, limit: float = DRAIN_LIMIT) -> int:
         """Take messages until none arrived for ``quiet`` [s] (at most ``limit`` [s]).
@@ -362,6 +413,8 @@ class Recorder(Node):
                   "queue_full": sum(self.queue_full.values())}
         for topic, n in sorted(self.queue_full.items()):
             values[f"queue_full.{topic}"] = n
+        if self.gate is not None:
+            values["unlogged_dropped"] = self.gate.dropped
         level, message = "OK", "recording" if self._bag is not None else "closed"
         if self.queue_full:
             level = "WARN"
