@@ -126,3 +126,15 @@ def test_an_unlogged_step_gates_only_while_this_program_runs_it(gate, state, nam
     kept = run(gate, [[status(2, 1, state=state, name=name), truth(5)]])
     assert ((TRUTH, 5 * MS) in kept) is logged
     assert gate.foreign == (name != "gated")
+
+
+@pytest.mark.parametrize("program, gated", [("judder_100_study.yaml", True),
+                                            ("judder_3.yaml", False)])
+def test_the_launcher_gives_the_recorder_a_program_with_unlogged_cycles(tmp_path, program,
+                                                                         gated) -> None:
+    from clutch_twin.launcher import launch_plan
+    repo = Path(__file__).resolve().parents[1]
+    path = repo / "config" / "programs" / program
+    plan = launch_plan(repo / "config" / "centrifugal_dyno.yaml", path, record=tmp_path / "bag")
+    assert plan.params["controller"]["program"] == str(path)
+    assert plan.params["recorder"].get("program") == (str(path) if gated else None)
