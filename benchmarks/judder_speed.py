@@ -3,7 +3,9 @@
 Prints: one cycle in-process with the full bag (accelerometers at 5120 Hz included):
 real-time factor (goal >= 10); the 100-cycle judder_100 program without accelerometer
 recording: wall time (goal < 5 min); ``analyze judder`` on that bag: wall time (goal < 30 s).
-Wall and CPU (process) times are both printed: the machine may be shared.
+Wall and CPU (process) times are both printed: the machine may be shared.  The one-cycle run
+is the first in a fresh process (imports and first-use costs included) writing a new bag
+directory, as ``clutch-twin run`` does; its CPU time is split into user and system time.
 
     PYTHONPATH=. python benchmarks/judder_speed.py [--skip-100]
 """
@@ -12,6 +14,7 @@ from __future__ import annotations
 import argparse
 import os
 import re
+import resource
 import sys
 import tempfile
 import time
@@ -29,8 +32,15 @@ CONFIG = REPO / "config" / "centrifugal_dyno.yaml"
 
 def timed(fn):
     w0, c0 = time.perf_counter(), time.process_time()
+    r0 = resource.getrusage(resource.RUSAGE_SELF)
     out = fn()
+    r1 = resource.getrusage(resource.RUSAGE_SELF)
+    timed.split = (r1.ru_utime - r0.ru_utime, r1.ru_stime - r0.ru_stime)
     return out, time.perf_counter() - w0, time.process_time() - c0
+
+
+def bag_mib(path: Path) -> float:
+    return sum(f.stat().st_size for f in path.iterdir()) / 2 ** 20
 
 
 def main_() -> None:
@@ -47,7 +57,8 @@ def main_() -> None:
     sim = res["duration"]
     print(f"one cycle, full bag ({res['messages']} messages, accelerometers at 5120 Hz): "
           f"{sim:.1f} s simulated in {wall:.2f} s wall / {cpu:.2f} s CPU -> RTF {sim / wall:.1f} "
-          f"(wall), {sim / cpu:.1f} (CPU)")
+          f"(wall), {sim / cpu:.1f} (CPU: {timed.split[0]:.2f} s user, {timed.split[1]:.2f} s "
+          f"system, mostly the kernel writing the {bag_mib(tmp / 'one'):.0f} MiB bag to a new file)")
     if args.skip_100:
         return
     cfg = load_dyno_config(CONFIG, ["drive_motor.record_accelerometers=false"])
