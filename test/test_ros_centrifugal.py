@@ -162,6 +162,20 @@ def test_lockstep_over_dds_equals_the_in_process_run(tmp_path, ros_env):
     # engaged and sliding: the compared rows include the shoes' friction torque
     assert np.abs(b[:, -1]).max() > 1.0
     assert err < 1e-6, f"lockstep truth differs from the in-process run by {err} (shift {shift})"
+    # the IR thermometer advances every device period over DDS too (the 100 Hz truth
+    # interpolated linearly), as in-process: the same readings (noise included, same seed).
+    # Updated once per 10 ms truth sample, one of these 20 readings was 0.1 K (its
+    # resolution) off
+    ir = "/bench/sensors/temperature/drum"
+    want = read_topics(ref, [ir])[ir]
+    got = read_topics(dds, [ir])[ir]
+    # readings every 100 ms from 0.1 s on in both (the DDS stamps a period or two later)
+    a_ir = np.asarray(want.fields["temperature"]).ravel()
+    b_ir = np.asarray(got.fields["temperature"]).ravel()
+    n = min(len(a_ir), len(b_ir))
+    assert n >= len(a_ir) - 1 and abs(float(got.t[0]) - float(want.t[0])) < 0.0035
+    diff = np.abs(a_ir[:n] - b_ir[:n])
+    assert diff.max() < 1e-9, f"IR readings differ: {a_ir[:n]} vs {b_ir[:n]}"
 
 
 #: three short cycles, the second unlogged (log_every 3: cycles 1 and 3 are recorded)

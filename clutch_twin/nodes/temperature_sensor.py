@@ -1,7 +1,9 @@
 """Node ``temperature_sensor``: the infrared steel-plate temperature sensor of every pack.
 
 On each ``truth/temperature/<k>`` message (100 Hz) it advances pack ``k``'s
-sensor channel (``dt`` from the stamps); a timer at ``rate`` on the node's
+sensor channel (``dt`` from the stamps) one device period at a time, the truth
+interpolated linearly between the samples (in-process the sensor sees every period's
+temperature); a timer at ``rate`` on the node's
 ROS clock publishes one reading per pack that has reported as
 ``sensors/temperature/<k>`` (sensor_msgs/Temperature [°C]), stamped with the
 node clock.  Channels and noise seeds are those of the in-process bench (run
@@ -25,6 +27,8 @@ from clutch_twin.physics.sensors import TemperatureSensorParams, temperature_sen
 
 NODE_NAME = "temperature_sensor"
 SEED = 0
+#: at most this many device-period updates per truth sample (a long stamp gap: one step each)
+MAX_SUBSTEPS = 1000
 
 
 class TemperatureSensor(BenchNode):
@@ -73,7 +77,17 @@ class TemperatureSensor(BenchNode):
             if dt is None:
                 self.rejector.reject(topic, f"stamp {stamp} ns is not after the previous one")
                 return
-            sensor.update(dt, temperature)
+            before, last[0] = last[0], temperature
+            n = min(MAX_SUBSTEPS, int(round(dt / self.period))) if before is not None else 1
+            if n <= 1:
+                sensor.update(dt, temperature)
+                return
+            # one update per device period, the truth interpolated linearly between its
+            # samples, as the in-process bench updates the sensor every period
+            h = dt / n
+            for i in range(1, n + 1):
+                sensor.update(h, before + (temperature - before) * (i / n))
+        last: list[float | None] = [None]
         return on_truth
 
     def _lockstep_tick(self) -> None:
