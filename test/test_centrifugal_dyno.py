@@ -137,3 +137,29 @@ def test_load_motor_and_accelerometer_sections_take_overrides_and_land_in_the_ba
     assert doc["/**/clutch_plant"]["ros__parameters"]["clutch"]["lining"] == 7
     with pytest.raises(ConfigError, match=r"load_motor\.colour: unknown parameter"):
         load_dyno_config(CONFIG, ["load_motor.colour=1"])
+
+
+def test_the_recording_window_changes_the_chunks_not_the_messages(tmp_path: Path,
+                                                                   monkeypatch) -> None:
+    # ~1 MiB of messages per window (252 periods with the 5120 Hz accelerometers) instead of
+    # 2000 periods: the same messages in the same file order, in more, smaller mcap chunks
+    from mcap.reader import make_reader
+
+    import clutch_twin.bench.centrifugal as dyno
+    from clutch_twin.programs.schema import load_program
+    cfg = load_dyno_config(CONFIG)
+    program = load_program(REPO / "config" / "programs" / "judder_3.yaml", [])
+
+    def rows(out: Path) -> tuple[list, int]:
+        dyno.run_dyno(cfg, program, out, max_duration=2.5)
+        with next(out.glob("*.mcap")).open("rb") as fh:
+            reader = make_reader(fh)
+            got = [(m.log_time, ch.topic, m.data)
+                   for _, ch, m in reader.iter_messages(log_time_order=False)]
+            return got, len(reader.get_summary().chunk_indexes)
+
+    small, n_small = rows(tmp_path / "small")
+    monkeypatch.setattr(dyno, "WINDOW_BYTES", 1 << 40)       # the cap: 2000 periods
+    large, n_large = rows(tmp_path / "large")
+    assert len(small) > 30_000 and small == large
+    assert n_small > 2 * n_large

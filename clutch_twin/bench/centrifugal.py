@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 
 from ..bag.bulk import FixedLayout
-from ..bag.imu import encode_imu_block
+from ..bag.imu import encode_imu_block, imu_size
 from ..bag.messages import (JointStateEncoder, encode_float64, encode_status, encode_temperature)
 from ..bag.ordered import LogTimeQueue
 from ..bag.topics import STATUS_LEVELS, centrifugal_topics, full_name
@@ -234,17 +234,24 @@ def run_dyno(cfg: DynoConfig, program: Program, out: Path | str | None, *, stora
             "final_lining_temperature": clutch.lining_temperature, **stats}
 
 
+#: bytes of messages the recording hands the bag writer at a time, in periods at most
+#: WINDOW_MAX and at least WINDOW_MIN: about the writer's chunk.  With the 5120 Hz
+#: accelerometers (4 kB per period) 2000 periods made 8 MB temporaries: a one-cycle run
+#: spent 0.6-0.8 s of system time on page faults and writing them, 0.1-0.2 s at 250
+WINDOW_BYTES = 1 << 20
+WINDOW_MIN, WINDOW_MAX = 50, 2000
+
+
 class _DynoRecording:
     """Block-buffered topics of the dyno (same approach as :mod:`.recording`), written in
     log-time order (:class:`~clutch_twin.bag.ordered.LogTimeQueue`): a window goes out up to
     the current period or the accelerometers' next sample, whichever is earlier."""
 
     def __init__(self, writer: BagWriter, dev: DynoDevices, accelerometers: bool,
-                 namespace: str = "/bench", window: int = 2000) -> None:
+                 namespace: str = "/bench", window: int | None = None) -> None:
         self.writer = writer
         self.queue = LogTimeQueue(writer)
         self.dev = dev
-        self.window = window
         self.count = 0
         clutch = dev.clutch_name
         self.h = {}
@@ -265,6 +272,14 @@ class _DynoRecording:
             "sensors/temperature/drum": FixedLayout(lambda t, v: encode_temperature(t, v[0]), 1),
         }
         self.buf: dict[str, tuple[list[int], list[float]]] = {k: ([], []) for k in self.layouts}
+        if window is None:      # about WINDOW_BYTES of messages per window (see WINDOW_BYTES)
+            per_period = 31 + self.layouts["truth/joint_states"].size
+            per_period += 2 * (31 + self.layouts["sensors/tachometers"].size)
+            if accelerometers:
+                per_period += sum((31 + imu_size(name)) * a.params.sample_rate * dev.period
+                                  for name, a in dev.accel.items())
+            window = int(min(WINDOW_MAX, max(WINDOW_MIN, WINDOW_BYTES / per_period)))
+        self.window = window
         self.acc = {name: ([], []) for name in dev.accel} if accelerometers else {}
         self.clutch = clutch
 
