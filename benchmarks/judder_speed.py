@@ -58,7 +58,7 @@ def main_() -> None:
     print(f"one cycle, full bag ({res['messages']} messages, accelerometers at 5120 Hz): "
           f"{sim:.1f} s simulated in {wall:.2f} s wall / {cpu:.2f} s CPU -> RTF {sim / wall:.1f} "
           f"(wall), {sim / cpu:.1f} (CPU: {timed.split[0]:.2f} s user, {timed.split[1]:.2f} s "
-          f"system, mostly the kernel writing the {bag_mib(tmp / 'one'):.0f} MiB bag to a new file)")
+          f"system: page faults, writing the {bag_mib(tmp / 'one'):.0f} MiB bag to a new file)")
     if args.skip_100:
         return
     cfg = load_dyno_config(CONFIG, ["drive_motor.record_accelerometers=false"])
