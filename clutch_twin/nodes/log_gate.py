@@ -25,7 +25,7 @@ from __future__ import annotations
 
 import bisect
 import struct
-from typing import Any, Sequence
+from typing import Sequence
 
 from clutch_twin.bag.messages import CdrError, decode_status
 from clutch_twin.bag.topics import (FLUID_PRESSURE_TYPE, IMAGE_TYPE, IMU_TYPE, JOINT_STATE_TYPE,
@@ -74,7 +74,6 @@ class LogGate:
         self.logging = True
         self.windows: list[list[int | None]] = [[-1, None]]
         self._starts = [-1]
-        self._truth_recv = 0          # reception time [ns] of the last truth sample applied
         self._truth_stamp: int | None = None
         self.foreign = 0              # statuses of another program (not applied)
         self.dropped = 0
@@ -100,11 +99,11 @@ class LogGate:
         k = 0
         for r, i in status:
             while k < len(truth) and truth[k][0] <= r:
-                self._apply_truth(batch[truth[k][1]][2], truth[k][0])
+                self._apply_truth(batch[truth[k][1]][2])
                 k += 1
             self._apply_status(batch[i][2], batch[i][4])
-        for r, i in truth[k:]:
-            self._apply_truth(batch[i][2], r)
+        for _, i in truth[k:]:
+            self._apply_truth(batch[i][2])
         out = []
         for topic, msgtype, data, _, _ in batch:
             ok = True
@@ -123,11 +122,10 @@ class LogGate:
         end = self.windows[j][1]
         return end is None or stamp <= end + _EPS
 
-    def _apply_truth(self, data: bytes, received: int) -> None:
+    def _apply_truth(self, data: bytes) -> None:
         s = header_stamp(data)
         if s is not None:
             self._truth_stamp = s
-            self._truth_recv = received
 
     def _apply_status(self, data: bytes, log_ns: int) -> None:
         try:
@@ -156,8 +154,3 @@ class LogGate:
         else:
             self.windows[-1][1] = t
         self.logging = now
-
-    def summary(self) -> dict[str, Any]:
-        """Windows [s] and counts, for the recorder's diagnostics and log."""
-        return {"windows": [(a / _NS, None if b is None else b / _NS) for a, b in self.windows],
-                "dropped": self.dropped, "foreign_statuses": self.foreign}
