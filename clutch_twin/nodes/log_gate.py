@@ -13,9 +13,9 @@ sensor or accelerometer sample while the program runs a step whose ``Step.log`` 
   the recorder received (RMW reception time) before that status: the bench time at which
   the controller changed step, to about one device period (the status has no stamp);
 * a gated message (a ``truth/``, ``sensors/`` or ``internal/`` topic of a stamped type:
-  JointState, Temperature, Imu, FluidPressure, Image, WrenchStamped) is kept iff its header stamp lies in a
-  logged window ``(start, end]``, as the in-process runner keeps the periods and the
-  accelerometers' batched samples; every other message is kept.
+  JointState, Temperature, Imu, FluidPressure, Image, WrenchStamped) is kept iff its
+  header stamp lies in a logged window ``(start, end]``, as the in-process runner keeps
+  the periods and the accelerometers' batched samples; every other message is kept.
 
 Decisions are made a poll at a time (:meth:`LogGate.keep`: every message the recorder
 took in one poll, in any topic order), so a status is applied before the samples it
