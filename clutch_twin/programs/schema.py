@@ -38,8 +38,8 @@ in a step list stands for its steps N times (expanded when the program is read;
 the step names get `` [cycle i/N]``); blocks may nest.  ``log_every: M`` in a block logs
 only repetitions 1, M, 2M, ... (the judder study's "cycle 1, then every 4th": ``M = 4``, 26 of
 100 cycles): their steps have ``Step.log`` true, the others false, and a runner that honours
-it (the centrifugal dyno's, :mod:`clutch_twin.bench.centrifugal`) records no periodic topics
-during the unlogged ones.
+it (the centrifugal dyno's, :mod:`clutch_twin.bench.centrifugal`; over DDS the recorder,
+:mod:`clutch_twin.nodes.log_gate`) records no periodic topics during the unlogged ones.
 
 A ``profile`` (:mod:`clutch_twin.programs.profiles`) runs, like a ramp, from
 the value in force at step start to ``to`` (default 1) over ``closure`` [s]
