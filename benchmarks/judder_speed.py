@@ -7,13 +7,14 @@ Wall and CPU (process) times are both printed: the machine may be shared.  The o
 is the first in a fresh process (imports and first-use costs included) writing a new bag
 directory, as ``clutch-twin run`` does; its CPU time is split into user and system time.
 
-    PYTHONPATH=. python benchmarks/judder_speed.py [--skip-100]
+    PYTHONPATH=. python benchmarks/judder_speed.py [--skip-100] [--keep]
 """
 from __future__ import annotations
 
 import argparse
 import os
 import re
+import shutil
 import resource
 import sys
 import tempfile
@@ -46,8 +47,19 @@ def bag_mib(path: Path) -> float:
 def main_() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--skip-100", action="store_true")
+    ap.add_argument("--keep", action="store_true", help="keep the bags (about 0.9 GB)")
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="judder_speed_"))
+    try:
+        measure(args, tmp)
+    finally:
+        if args.keep:
+            print(f"bags kept in {tmp}", file=sys.stderr)
+        else:
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def measure(args: argparse.Namespace, tmp: Path) -> None:
     text = (REPO / "config" / "programs" / "judder_3.yaml").read_text()
     one = tmp / "judder_1.yaml"
     one.write_text(re.sub(r"repeat: 3", "repeat: 1", text).replace("name: judder_3", "name: judder_1"))
