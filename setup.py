@@ -44,9 +44,11 @@ setup(
                       "foxglove-sdk"],
     extras_require={
         "ros": ["ros-jazzy-rclpy[fastrtps]", "ros-jazzy-common-interfaces"],
-        "test": ["pytest", "mcap", "mcap-ros2-support", "jsonschema", "dask[distributed]", "selenium"],
+        "test": ["pytest", "mcap", "mcap-ros2-support", "jsonschema", "dask[distributed]", "selenium", "numba"],
         # `sweep`/`fit --scheduler`: Dask as the distributed engine (the default process pool needs none)
         "dask": ["dask[distributed]"],
+        # CLUTCH_TWIN_JIT=1: numba kernels of the driveline steppers (pure Python without)
+        "jit": ["numba"],
     },
     zip_safe=True,
     maintainer="clutch_twin developers",

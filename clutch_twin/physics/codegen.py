@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING, Any, Callable
 
 import numpy as np
 
+from . import jit
 from .expr import BUILTINS, inline
 from .modes import BACKWARD, FORWARD, FREE, STUCK
 
@@ -228,4 +229,7 @@ def generate(dl: "Driveline", key: tuple[int, ...], P: np.ndarray, L: np.ndarray
             _COMPILED.clear()
         code = _COMPILED[src] = compile(src, f"<driveline mode {dl.describe_modes(key)}>", "exec")
     exec(code, ns)  # noqa: S102 - generated from the checked netlist
-    return src, {"advance": ns["advance"], "sample": ns["sample"]}
+    advance = ns["advance"]
+    if jit.enabled() and not any(callable(u) for u in dl._inputs):
+        advance = jit.compiled_advance(dl, src) or advance
+    return src, {"advance": advance, "sample": ns["sample"]}

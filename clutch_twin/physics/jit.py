@@ -1,0 +1,141 @@
+"""Optional numba kernels of the driveline's per-mode steppers (issue 14 item 4).
+
+:mod:`.codegen` writes one plain-Python Heun stepper per mode combination.  When
+the environment variable ``CLUTCH_TWIN_JIT`` is ``1`` (or ``numba``) and numba is
+installed, :func:`compiled_advance` turns that same source into a numba
+``@njit(cache=True)`` kernel:
+
+* the state lists (``self.phi``, ``self.w``, ``self.work``, inputs, scratch) become
+  float64 array arguments; the wrapper copies them in and writes them back in
+  place, so the driveline's lists stay the one state every other caller reads;
+* every float literal becomes ``C[i]`` of a constants array, so networks that
+  differ only in parameter values (a sweep) share one kernel skeleton, compiled
+  once and cached on disk (``CLUTCH_TWIN_JIT_CACHE``, default
+  ``~/.cache/clutch_twin/jit``; a file per skeleton, named by its hash).
+
+The arithmetic is the generated Python's, operation for operation (IEEE float64,
+no fast-math), so results are identical to the pure-Python path
+(test/test_jit_driveline.py compares whole runs bit for bit).  A mode whose
+source calls Python objects (a callable input, a table-valued constant) keeps the
+pure-Python stepper.  Unset or ``0`` (the default): pure Python, numba never
+imported.
+"""
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import keyword
+import os
+import re
+import sys
+from pathlib import Path
+from typing import Any, Callable
+
+#: float literals of the generated source (``2.0``, ``0.0166``, ``1e-09``; not ``p0``, ``phi[0]``)
+_FLOAT = re.compile(r"(?<![\w.])(\d+\.\d*(?:[eE][+-]?\d+)?|\d+[eE][+-]?\d+)")
+#: names the kernel may use besides its own variables
+_ALLOWED = {"abs", "min", "max", "exp", "sqrt", "tanh", "copysign", "math"}
+_PROLOGUE = "    phi = self.phi; w = self.w; work = self.work; u = self._inputs; out = self._scratch"
+_HEADER = ("import math\nfrom math import exp, sqrt, tanh, copysign\nimport numba\n\n\n"
+           "@numba.njit(cache=True, nogil=True)\n")
+
+_KERNELS: dict[str, Any] = {}
+#: modes given a compiled stepper in this process (for tests and benchmarks)
+COMPILED_MODES = 0
+
+
+def enabled() -> bool:
+    """True when ``CLUTCH_TWIN_JIT`` asks for compiled kernels and numba imports."""
+    if os.environ.get("CLUTCH_TWIN_JIT", "0").strip().lower() not in ("1", "numba", "true", "yes"):
+        return False
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def cache_dir() -> Path:
+    d = os.environ.get("CLUTCH_TWIN_JIT_CACHE")
+    return Path(d) if d else Path.home() / ".cache" / "clutch_twin" / "jit"
+
+
+def skeleton(src: str, n: int, nf: int) -> tuple[str, list[float]] | None:
+    """The ``advance`` function of a generated mode source (``n`` nodes, ``nf``
+    friction elements) as a kernel skeleton and its constants; None when the source
+    needs Python objects.  The kernel reads and writes one packed state array
+    ``S = phi + w + work + inputs`` (float literals become ``C[i]``)."""
+    head, sep, _ = src.partition("\ndef sample(")
+    if not sep or _PROLOGUE not in head:
+        return None
+    body = head.replace("def advance(t0, h, nmax, check, detect):",
+                        "def advance(t0, h, nmax, check, detect, S, out, C):", 1)
+    body = body.replace(_PROLOGUE + "\n", "", 1)
+    consts: list[float] = []
+
+    def lit(m: re.Match[str]) -> str:
+        consts.append(float(m.group(1)))
+        return f"C[{len(consts) - 1}]"
+    body = _FLOAT.sub(lit, body)
+    offset = {"phi": 0, "w": n, "work": 2 * n, "u": 2 * n + nf}
+    body = re.sub(r"(?<![\w.])(phi|w|work|u)\[(\d+)\]",
+                  lambda m: f"S[{offset[m.group(1)] + int(m.group(2))}]", body)
+    names = set(re.findall(r"(?<![\w.])([A-Za-z_]\w*)\s*\(", body)) - {"advance"} - set(keyword.kwlist)
+    if names - _ALLOWED or re.search(r"(?<![\w.])(?:f\d+|e\d+_\w+|self|phi|w|work|u)\b", body):
+        return None
+    return body, consts
+
+
+def _load(body: str) -> Any:
+    """The compiled kernel of ``body`` (one module file per skeleton, numba's disk cache beside it)."""
+    kern = _KERNELS.get(body)
+    if kern is not None:
+        return kern
+    text = _HEADER + body + "\n"
+    digest = hashlib.sha1(text.encode()).hexdigest()[:20]
+    d = cache_dir()
+    d.mkdir(parents=True, exist_ok=True)
+    path = d / f"mode_{digest}.py"
+    if not path.exists() or path.read_text() != text:
+        tmp = d / f".{path.name}.{os.getpid()}.tmp"
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    spec = importlib.util.spec_from_file_location(f"clutch_twin_jit_{digest}", path)
+    mod = importlib.util.module_from_spec(spec)
+    assert spec.loader is not None
+    sys.modules[spec.name] = mod          # numba's disk cache re-imports the module by name
+    spec.loader.exec_module(mod)
+    kern = _KERNELS[body] = mod.advance
+    return kern
+
+
+def compiled_advance(dl: Any, src: str) -> Callable[..., tuple[int, int]] | None:
+    """A drop-in ``advance(t0, h, nmax, check, detect)`` for driveline ``dl`` running the
+    numba kernel of mode source ``src``; None when the mode cannot be compiled."""
+    n, nf = len(dl.phi), len(dl.work)
+    sk = skeleton(src, n, nf)
+    if sk is None:
+        return None
+    body, consts = sk
+    global COMPILED_MODES
+    COMPILED_MODES += 1
+    import numpy as np
+    kern = _load(body)
+    C = np.array(consts, dtype=np.float64)
+    array = np.array
+    f64 = np.float64
+    n2, n3 = 2 * n, 2 * n + nf
+    a_out = np.zeros(len(dl._scratch))
+
+    def advance(t0: float, h: float, nmax: int, check: bool, detect: bool) -> tuple[int, int]:
+        phi, w, work = dl.phi, dl.w, dl.work
+        S = array(phi + w + work + dl._inputs, f64)
+        k, event = kern(t0, h, nmax, check, detect, S, a_out, C)
+        v = S.tolist()
+        phi[:] = v[:n]
+        w[:] = v[n:n2]
+        work[:] = v[n2:n3]
+        if event == 2:
+            dl._scratch[:] = a_out.tolist()
+        return k, event
+    return advance
