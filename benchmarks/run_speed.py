@@ -15,6 +15,14 @@
 
 Run: .venv/bin/python benchmarks/run_speed.py
 
+Issue 14 item 4 (a faster in-process core): hm1_to_hm2.yaml with the full bag and
+without, pure Python and with the numba driveline kernels (``CLUTCH_TWIN_JIT=1``,
+:mod:`clutch_twin.physics.jit`), and with ``--before DIR`` (a ``git archive`` of the
+commit before) that tree too, each in its own process, alternately (best of 3
+rounds x 5 runs), wall and CPU-time RTF; a fresh process's first run with a cold and
+a warm kernel cache (compile time included); the solve_ivp ratio with the kernels.
+Goals: RTF >= 100 with the full bag, >= 200 without.
+
 Also: RTF of config/programs/separation.yaml on config/separation_bench.yaml (plate
 stack, oil film, temperature field; truth/plates at 1 kHz and the field at 10 Hz in the
 bag).  Goal (issue 10): RTF >= 5 with the full bag; also with ``stack.substeps=1``.
@@ -93,6 +101,79 @@ def rtf(program: str, record: bool, overrides: list[str] | None = None,
     return result.duration / best, best, result
 
 
+_ITEM4_SNIPPET = """
+import math, sys, tempfile, time
+t_start = time.perf_counter()
+from pathlib import Path
+from clutch_twin.bench.config_model import load_bench_config
+from clutch_twin.bench.runner import run_program
+from clutch_twin.programs.schema import load_program
+root = Path(sys.argv[1])
+cfg = load_bench_config(root / "config" / "hmcvt.yaml")
+prog = load_program(root / "config" / "programs" / "hm1_to_hm2.yaml", cfg.packs)
+t0 = time.perf_counter()
+res = run_program(cfg, prog, None)
+first, with_start = time.perf_counter() - t0, time.perf_counter() - t_start
+out = []
+for rec in (True, False):
+    best = cpu = math.inf
+    for _ in range(int(sys.argv[2])):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0, c0 = time.perf_counter(), time.process_time()
+            res = run_program(cfg, prog, Path(tmp) / "bag" if rec else None)
+            best = min(best, time.perf_counter() - t0)
+            cpu = min(cpu, time.process_time() - c0)
+    out += [res.duration / best, res.duration / cpu]
+print(*out, first, with_start, res.duration)
+"""
+
+
+def item4_rtf(tree: Path, jit: bool, cache: Path, runs: int = 5) -> list[float]:
+    """[bag wall RTF, bag CPU RTF, no-bag wall RTF, no-bag CPU RTF, first run [s], process start
+    to end of the first run [s], simulated [s]] of hm1_to_hm2 on ``tree`` in its own process."""
+    import os
+    import subprocess
+    env = dict(os.environ, PYTHONPATH=str(tree), PYTHONDONTWRITEBYTECODE="1",
+               CLUTCH_TWIN_JIT="1" if jit else "0", CLUTCH_TWIN_JIT_CACHE=str(cache))
+    out = subprocess.run([sys.executable, "-c", _ITEM4_SNIPPET, str(tree), str(runs)], env=env,
+                         capture_output=True, text=True, check=True)
+    return [float(x) for x in out.stdout.split()]
+
+
+def item4(before: Path | None) -> None:
+    """Issue 14 item 4's figures (see the module doc)."""
+    import os
+    with tempfile.TemporaryDirectory() as tmp:
+        cold = item4_rtf(ROOT, True, Path(tmp) / "cold", runs=1)      # compiles every mode
+        warm = item4_rtf(ROOT, True, Path(tmp) / "cold", runs=1)      # loads them from the cache
+        plain_start = item4_rtf(ROOT, False, Path(tmp) / "cold", runs=1)
+        trees = [("before", before, False)] if before else []
+        trees += [("pure Python", ROOT, False), ("numba kernels", ROOT, True)]
+        best: dict[str, list[float]] = {}
+        for _ in range(3):                      # alternately, so every variant sees the same load
+            for label, tree, jit in trees:
+                r = item4_rtf(tree, jit, Path(tmp) / "cold")
+                best[label] = [max(a, b) for a, b in zip(best.get(label, r), r)]
+    load = os.getloadavg()[0]
+    print(f"issue 14 item 4, hm1_to_hm2.yaml ({plain_start[6]:.3f} s simulated), each variant in its own "
+          f"process, best of 3 alternating rounds x 5 runs, load average {load:.1f} "
+          f"(goals: RTF >= 100 with the full bag, >= 200 without):")
+    for label, _, _ in trees:
+        r = best[label]
+        print(f"  {label:<14} full bag: RTF {r[0]:6.1f} (CPU-time RTF {r[1]:6.1f});  "
+              f"no bag: RTF {r[2]:6.1f} (CPU-time RTF {r[3]:6.1f})")
+    if before:
+        b, a = best["before"], best["numba kernels"]
+        p = best["pure Python"]
+        print(f"  after/before, CPU-time RTF: full bag x{a[1] / b[1]:.2f} (pure Python x{p[1] / b[1]:.2f}), "
+              f"no bag x{a[3] / b[3]:.2f} (pure Python x{p[3] / b[3]:.2f})")
+    print(f"  fresh process, first run without a bag: pure Python {plain_start[4]:.2f} s "
+          f"({plain_start[5]:.2f} s from process start, RTF incl. imports {plain_start[6] / plain_start[5]:.1f}); "
+          f"numba, cold cache {cold[4]:.2f} s (compiling every mode; {cold[5]:.2f} s from start, "
+          f"RTF {cold[6] / cold[5]:.1f}), warm cache {warm[4]:.2f} s ({warm[5]:.2f} s from start, "
+          f"RTF {warm[6] / warm[5]:.1f})")
+
+
 def ivp_engagement(rtol: float) -> tuple[float, float, float]:
     """(peak friction torque [N·m], simulated [s], wall [s]) of engage.yaml with solve_ivp."""
     cfg = load_bench_config(CONFIG, AS_BEFORE)
@@ -161,10 +242,18 @@ def main() -> None:
     ap.add_argument("--dry-before", type=Path, metavar="DIR",
                     help="source tree of the dry rig before a change (e.g. git archive COMMIT), "
                          "measured alternately with this one: the ratio of the same minute")
+    ap.add_argument("--before", type=Path, metavar="DIR",
+                    help="source tree before issue 14 item 4 (git archive 2d9cacb), measured "
+                         "alternately with this one")
+    ap.add_argument("--item4-only", action="store_true", help="only the issue 14 item 4 figures "
+                    "and the solve_ivp ratios")
     args = ap.parse_args()
     print(f"machine: {platform.node()} {platform.machine()}, python {platform.python_version()}, "
           f"CPU-time RTF = simulated / process CPU time (less sensitive to other load), "
           f"load average {' '.join(f'{x:.1f}' for x in __import__('os').getloadavg())}; best of 3 runs")
+    item4(args.before)
+    if args.item4_only:
+        return ivp_ratios()
     for program in ("engage.yaml", "hm1_to_hm2.yaml"):
         r, wall, res = rtf(program, record=True)
         print(f"{program:<16} network form, full bag: {res.duration:.3f} s simulated in {wall:.3f} s wall, "
@@ -204,7 +293,22 @@ def main() -> None:
         print(f"dry_fast.yaml full bag, {args.dry_before} vs this tree, alternately (best of 5 x 3 "
               f"runs each, load average {os.getloadavg()[0]:.1f}): wall RTF {bw:.1f} -> {aw:.1f}, "
               f"CPU-time RTF {bc:.1f} -> {ac:.1f} (x{ac / bc:.2f})")
+    ivp_ratios()
+
+
+def ivp_ratios() -> None:
+    """solve_ivp's RTF and ours against it, pure Python and with the numba kernels."""
+    import os
     _, wall_ours, ours = rtf("engage.yaml", record=False, overrides=AS_BEFORE)
+    old_env = os.environ.get("CLUTCH_TWIN_JIT")
+    os.environ["CLUTCH_TWIN_JIT"] = "1"
+    try:
+        _, wall_jit, ours_jit = rtf("engage.yaml", record=False, overrides=AS_BEFORE)
+    finally:
+        if old_env is None:
+            del os.environ["CLUTCH_TWIN_JIT"]
+        else:
+            os.environ["CLUTCH_TWIN_JIT"] = old_env
     peak_ours = ours.packs["k1"].peak_torque
     rtol = 1e-3
     while True:
@@ -215,7 +319,10 @@ def main() -> None:
     print(f"solve_ivp (RK45 + lock-up event, restarted each 1 ms device period) at rtol {rtol:g}: "
           f"peak {peak:.1f} N·m vs ours {peak_ours:.1f} N·m; {sim:.3f} s simulated in {wall:.3f} s, "
           f"RTF {sim / wall:.1f}")
-    print(f"ratio RTF ours (no bag) / solve_ivp = {(ours.duration / wall_ours) / (sim / wall):.1f}")
+    print(f"ratio RTF ours (no bag) / solve_ivp = {(ours.duration / wall_ours) / (sim / wall):.1f}; "
+          f"with the numba kernels (CLUTCH_TWIN_JIT=1, same peak: "
+          f"{ours_jit.packs['k1'].peak_torque == peak_ours}) "
+          f"{(ours_jit.duration / wall_jit) / (sim / wall):.1f}")
 
 
 if __name__ == "__main__":

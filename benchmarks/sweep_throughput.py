@@ -10,6 +10,11 @@ and all) on:
 * a Dask LocalCluster of N workers on 127.0.0.1 (``--scheduler local:N``),
   its start-up included and, separately, excluded (a cluster already up).
 
+* the process pool again with the numba driveline kernels (``CLUTCH_TWIN_JIT=1``,
+  issue 14 item 4; the workers inherit the variable; the kernel cache warmed by one
+  run first, so the figures exclude compilation, which a cold cache adds once per
+  worker and mode, about 1 s each).
+
 Wall time per backend, engagements per minute, and the machine's load average
 at the start (other work on the machine slows every figure).  The goal of issue 14
 item 4 (>= 2000 engagements/min on 2 cores) is for the faster in-process core,
@@ -72,6 +77,11 @@ def main() -> None:
     from distributed import LocalCluster
     with LocalCluster(n_workers=n, threads_per_worker=1, host="127.0.0.1", dashboard_address=None) as c:
         timed(f"Dask cluster already up ({n} workers, tcp)", vary, scheduler=c.scheduler_address)
+    os.environ["CLUTCH_TWIN_JIT"] = "1"
+    timed("warm-up of the kernel cache (numba, --jobs 1)", vary[:1], jobs=1)
+    timed("process pool, --jobs 1, numba kernels", vary, jobs=1)
+    timed(f"process pool, --jobs {n}, numba kernels", vary, jobs=n)
+    del os.environ["CLUTCH_TWIN_JIT"]
     print(f"  issue 14 item 4 goal (faster core, not these backends): >= 2000 engagements/min on 2 cores; "
           f"load average at end {os.getloadavg()[0]:.1f}")
 

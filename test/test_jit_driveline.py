@@ -93,3 +93,18 @@ def test_skeleton_turns_every_float_literal_into_a_constant_and_keeps_its_value(
     assert "S[0]" in body and "S[1]" in body and "S[2]" in body and "S[3]" in body
     assert "phi" not in body and "u[" not in body
     assert "return 1, 0" in body
+
+
+def test_a_cache_that_cannot_be_written_keeps_the_pure_python_stepper_with_a_warning(
+        tmp_path, monkeypatch):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a directory")
+    monkeypatch.setenv("CLUTCH_TWIN_JIT", "1")
+    monkeypatch.setenv("CLUTCH_TWIN_JIT_CACHE", str(blocker / "jit"))
+    monkeypatch.setattr(jit, "_KERNELS", {})
+    monkeypatch.setattr(jit, "LAST_ERROR", None)
+    with pytest.warns(UserWarning, match="stays pure Python"):
+        dl = Driveline(_two_inertias(1.0))
+    assert dl._current().advance.__module__ != jit.__name__
+    assert jit.LAST_ERROR is not None
+    dl.step(100)

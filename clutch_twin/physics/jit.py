@@ -28,6 +28,7 @@ import keyword
 import os
 import re
 import sys
+import warnings
 from pathlib import Path
 from typing import Any, Callable
 
@@ -39,7 +40,12 @@ _PROLOGUE = "    phi = self.phi; w = self.w; work = self.work; u = self._inputs;
 _HEADER = ("import math\nfrom math import exp, sqrt, tanh, copysign\nimport numba\n\n\n"
            "@numba.njit(cache=True, nogil=True)\n")
 
+#: the one signature compiled: (t0, h, nmax, check, detect, S, out, C)
+SIGNATURE = "UniTuple(int64, 2)(float64, float64, int64, boolean, boolean, float64[::1], float64[::1], float64[::1])"
+
 _KERNELS: dict[str, Any] = {}
+#: why the last mode could not be compiled (kept on the pure-Python stepper), or None
+LAST_ERROR: str | None = None
 #: modes given a compiled stepper in this process (for tests and benchmarks)
 COMPILED_MODES = 0
 
@@ -105,7 +111,9 @@ def _load(body: str) -> Any:
     assert spec.loader is not None
     sys.modules[spec.name] = mod          # numba's disk cache re-imports the module by name
     spec.loader.exec_module(mod)
-    kern = _KERNELS[body] = mod.advance
+    kern = mod.advance
+    kern.compile(SIGNATURE)               # now (or from the cache), not at the first step
+    _KERNELS[body] = kern
     return kern
 
 
@@ -117,10 +125,16 @@ def compiled_advance(dl: Any, src: str) -> Callable[..., tuple[int, int]] | None
     if sk is None:
         return None
     body, consts = sk
-    global COMPILED_MODES
-    COMPILED_MODES += 1
+    global COMPILED_MODES, LAST_ERROR
     import numpy as np
-    kern = _load(body)
+    try:
+        kern = _load(body)
+    except Exception as exc:  # noqa: BLE001 - any numba or cache failure: the Python stepper
+        if LAST_ERROR is None:
+            warnings.warn(f"CLUTCH_TWIN_JIT: a driveline mode stays pure Python ({exc})", stacklevel=2)
+        LAST_ERROR = f"{type(exc).__name__}: {exc}"
+        return None
+    COMPILED_MODES += 1
     C = np.array(consts, dtype=np.float64)
     array = np.array
     f64 = np.float64
