@@ -35,6 +35,7 @@ dataclass (see :mod:`clutch_twin.physics.params`), checking types and bounds.
 from __future__ import annotations
 
 import builtins
+import copy
 import dataclasses
 import difflib
 import math
@@ -242,17 +243,32 @@ def _yaml_reason(exc: yaml.YAMLError) -> str:
     return text
 
 
+#: parsed documents by (text, nulls): a sweep reads the same params file for every point
+_PARSED: dict[tuple[str, bool], Any] = {}
+
+
 def load_yaml(text: str, nulls: bool = False) -> Any:
     """Parse YAML text with the project's rules (``3e6`` float, no duplicate keys).
 
     ``nulls``: read ``null``/``~`` as null (shift programs) instead of as strings (rcl).
-    Raises :class:`YamlError` with ``key="line N"``.
+    Raises :class:`YamlError` with ``key="line N"``.  The same text parsed again is a
+    deep copy of the first parse (PyYAML's pure-Python parser takes ~30 ms for a
+    params file; a copy ~1 ms).
     """
+    key = (text, nulls)
+    hit = _PARSED.get(key)
+    if hit is not None:
+        return copy.deepcopy(hit)
     try:
-        return yaml.load(text, Loader=_DataLoader if nulls else _Loader)  # noqa: S506 - SafeLoaders
+        data = yaml.load(text, Loader=_DataLoader if nulls else _Loader)  # noqa: S506 - SafeLoaders
     except yaml.YAMLError as exc:
         prefix = "" if isinstance(exc, yaml.constructor.ConstructorError) else "YAML syntax error: "
         raise YamlError(_mark_key(exc), prefix + _yaml_reason(exc)) from None
+    if isinstance(data, (dict, list)):
+        if len(_PARSED) >= 64:
+            _PARSED.clear()
+        _PARSED[key] = copy.deepcopy(data)
+    return data
 
 
 def read_yaml_file(path: str | Path, error: type[Exception] = ConfigError, nulls: bool = False) -> Any:
