@@ -84,12 +84,12 @@ def test_jit_is_off_unless_asked_for(monkeypatch, value):
 def test_skeleton_turns_every_float_literal_into_a_constant_and_keeps_its_value():
     src = ("def advance(t0, h, nmax, check, detect):\n" + jit._PROLOGUE + "\n"
            "    p0 = phi[0]; w0 = w[0]; U0 = u[0]\n"
-           "    x = 0.16666666666666666 * w0 + (-2.5) * p0 - 1e-09 * U0 + 3.0e+20\n"
+           "    x = 0.16666666666666666 * w0 + (-2.5) * p0 - 1e-09 * U0 + 3.0e+20 + w0 ** 3\n"
            "    work[0] = x\n"
            "    return 1, 0\n"
            "def sample(t):\n    return [], []")
     body, consts = jit.skeleton(src, 1, 1)
-    assert consts == [0.16666666666666666, 2.5, 1e-09, 3.0e+20]
+    assert consts == [0.16666666666666666, 2.5, 1e-09, 3.0e+20, 3.0]   # ** 3: a float exponent
     assert "S[0]" in body and "S[1]" in body and "S[2]" in body and "S[3]" in body
     assert "phi" not in body and "u[" not in body
     assert "return 1, 0" in body

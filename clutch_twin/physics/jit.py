@@ -34,6 +34,8 @@ from typing import Any, Callable
 
 #: float literals of the generated source (``2.0``, ``0.0166``, ``1e-09``; not ``p0``, ``phi[0]``)
 _FLOAT = re.compile(r"(?<![\w.])(\d+\.\d*(?:[eE][+-]?\d+)?|\d+[eE][+-]?\d+)")
+#: ``** 2``-style integer exponents
+_INT_POWER = re.compile(r"\*\*\s*(\d+)(?![\w.])")
 #: names the kernel may use besides its own variables
 _ALLOWED = {"abs", "min", "max", "exp", "sqrt", "tanh", "copysign", "math"}
 _PROLOGUE = "    phi = self.phi; w = self.w; work = self.work; u = self._inputs; out = self._scratch"
@@ -77,6 +79,9 @@ def skeleton(src: str, n: int, nf: int) -> tuple[str, list[float]] | None:
     body = head.replace("def advance(t0, h, nmax, check, detect):",
                         "def advance(t0, h, nmax, check, detect, S, out, C):", 1)
     body = body.replace(_PROLOGUE + "\n", "", 1)
+    # an integer exponent as CPython evaluates it: libm pow with a float exponent (numba
+    # would multiply out ``x ** 3``, rounding differently)
+    body = _INT_POWER.sub(lambda m: f"** {m.group(1)}.0", body)
     consts: list[float] = []
 
     def lit(m: re.Match[str]) -> str:
