@@ -5,9 +5,11 @@ the environment variable ``CLUTCH_TWIN_JIT`` is ``1`` (or ``numba``) and numba i
 installed, :func:`compiled_advance` turns that same source into a numba
 ``@njit(cache=True)`` kernel:
 
-* the state lists (``self.phi``, ``self.w``, ``self.work``, inputs, scratch) become
-  float64 array arguments; the wrapper copies them in and writes them back in
-  place, so the driveline's lists stay the one state every other caller reads;
+* the state lists (``self.phi``, ``self.w``, ``self.work``, the inputs) are packed
+  into one float64 array ``S`` (the candidate step of an event into ``out``); the
+  wrapper copies them in and writes them back in place, so the driveline's lists
+  stay the one state every other caller reads;
+* integer exponents become float ones (libm ``pow``, as CPython evaluates them);
 * every float literal becomes ``C[i]`` of a constants array, so networks that
   differ only in parameter values (a sweep) share one kernel skeleton, compiled
   once and cached on disk (``CLUTCH_TWIN_JIT_CACHE``, default
