@@ -45,7 +45,8 @@ _HEADER = ("import math\nfrom math import exp, sqrt, tanh, copysign\nimport numb
            "@numba.njit(cache=True, nogil=True)\n")
 
 #: the one signature compiled: (t0, h, nmax, check, detect, S, out, C)
-SIGNATURE = "UniTuple(int64, 2)(float64, float64, int64, boolean, boolean, float64[::1], float64[::1], float64[::1])"
+SIGNATURE = ("UniTuple(int64, 2)(float64, float64, int64, boolean, boolean, "
+             "float64[::1], float64[::1], float64[::1])")
 
 _KERNELS: dict[str, Any] = {}
 #: why the last mode could not be compiled (kept on the pure-Python stepper), or None
