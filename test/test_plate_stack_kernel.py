@@ -108,12 +108,17 @@ def test_sums_are_numpys_pairwise_sums_bit_for_bit(n):
 
 
 def test_numba_can_be_switched_off_by_the_environment(monkeypatch):
-    monkeypatch.setenv("CLUTCH_TWIN_NUMBA", "0")
+    monkeypatch.setenv("CLUTCH_TWIN_JIT", "0")
     assert PlateStack(StackParams()).kernel == "numpy"
-    with pytest.raises(RuntimeError, match="CLUTCH_TWIN_NUMBA=0"):
+    with pytest.raises(RuntimeError, match="CLUTCH_TWIN_JIT=0"):
         PlateStack(StackParams(), kernel="numba")
-    monkeypatch.delenv("CLUTCH_TWIN_NUMBA")
-    assert PlateStack(StackParams()).kernel == "numba"
+    # unset (auto) and 1 (all kernels) both compile the stack's step
+    for value in (None, "1"):
+        if value is None:
+            monkeypatch.delenv("CLUTCH_TWIN_JIT")
+        else:
+            monkeypatch.setenv("CLUTCH_TWIN_JIT", value)
+        assert PlateStack(StackParams()).kernel == "numba"
 
 
 def test_unknown_kernel_is_rejected():

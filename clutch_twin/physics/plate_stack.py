@@ -73,7 +73,7 @@ convergence of separation time and peak speed.
 The same step runs compiled (numba) when available
 (:mod:`clutch_twin.physics.plate_stack_kernel`: numpy's per-call overhead on these
 15-element arrays, not the arithmetic, dominated); this module's numpy step is kept
-(``kernel="numpy"``, ``CLUTCH_TWIN_NUMBA=0``), takes over from a compiled step whose
+(``kernel="numpy"``, ``CLUTCH_TWIN_JIT=0``), takes over from a compiled step whose
 Newton iteration fails (it halves the step) and is tested equal to it.  The
 parameters (:class:`StackParams`, the ADAMS unit conversion) live in
 :mod:`clutch_twin.physics.stack_params`.
@@ -124,7 +124,7 @@ class PlateStack:
     def __init__(self, params: StackParams, kernel: str = "auto") -> None:
         """``kernel``: ``"numba"`` (the compiled step of :mod:`plate_stack_kernel`),
         ``"numpy"`` (this module's), ``"auto"`` (numba when installed and not disabled
-        by ``CLUTCH_TWIN_NUMBA=0``)."""
+        by ``CLUTCH_TWIN_JIT=0``)."""
         check_bounds(params)
         if kernel not in ("auto", "numba", "numpy"):
             raise ValueError(f"kernel must be 'auto', 'numba' or 'numpy', got {kernel!r}")
@@ -197,7 +197,7 @@ class PlateStack:
         self._kernel = compiled_step() if kernel != "numpy" else None
         if kernel == "numba" and self._kernel is None:
             raise RuntimeError("plate stack: kernel 'numba' asked for, but numba is not "
-                               "installed or CLUTCH_TWIN_NUMBA=0")
+                               "installed or CLUTCH_TWIN_JIT=0")
         if self._kernel is not None:
             c = self._c
             vals = dict(vars(c), sq=self._sq, r_m=self._r_m, drag_geo=self._drag_geo)

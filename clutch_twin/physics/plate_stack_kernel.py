@@ -16,13 +16,13 @@ iteration converges; at the first that does not it stops and returns that
 substep's index, and the numpy path (which halves the step) takes over.
 
 numba is optional: :func:`compiled_step` returns None when it is not installed
-or when the environment variable ``CLUTCH_TWIN_NUMBA`` is ``0``.
+or when the environment variable ``CLUTCH_TWIN_JIT`` is ``0`` (:func:`clutch_twin.physics.jit.setting`).
 """
 from __future__ import annotations
 
-import os
-
 import numpy as np
+
+from clutch_twin.physics.jit import setting as jit_setting
 
 __all__ = ["compiled_step", "PAR_NAMES", "step_kernel"]
 
@@ -350,9 +350,9 @@ _COMPILED = None
 
 def compiled_step():
     """The numba-compiled :func:`step_kernel` (compiled on first use, cached on disk),
-    or None without numba or with ``CLUTCH_TWIN_NUMBA=0``."""
+    or None without numba or with ``CLUTCH_TWIN_JIT=0``."""
     global _COMPILED
-    if os.environ.get("CLUTCH_TWIN_NUMBA", "1") == "0":
+    if jit_setting() == "off":
         return None
     if _COMPILED is None:
         try:
