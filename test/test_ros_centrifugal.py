@@ -131,15 +131,21 @@ def truth_rows(bag: Path) -> tuple[np.ndarray, np.ndarray]:
             np.hstack([js.fields["position"], js.fields["velocity"], js.fields["effort"]]))
 
 
-def test_lockstep_over_dds_equals_the_in_process_run(tmp_path, ros_env):
-    program = tmp_path / "engage.yaml"
-    program.write_text(SHORT)
+def run_both(tmp_path: Path, ros_env: dict[str, str], text: str) -> tuple[Path, Path]:
+    """Bags of program ``text`` on the dyno: in-process, and launched composed in lockstep."""
+    program = tmp_path / "program.yaml"
+    program.write_text(text)
     ref = tmp_path / "inproc"
     assert main(["run", "--config", str(DYNO), "--program", str(program), "--out", str(ref)]) == 0
     dds = tmp_path / "dds"
     code = launch(DYNO, program, record=dds, extra_env=ros_env, startup_timeout=120,
                   stop_timeout=60, composed=True, lockstep=True, log_dir=tmp_path / "logs")
     assert code == 0, "the lockstep program did not end done:\n" + _logs(tmp_path / "logs")
+    return ref, dds
+
+
+def test_lockstep_over_dds_equals_the_in_process_run(tmp_path, ros_env):
+    ref, dds = run_both(tmp_path, ros_env, SHORT)
     ka, a = truth_rows(ref)
     kb, b = truth_rows(dds)
     at = {k: i for i, k in enumerate(ka)}
@@ -207,14 +213,7 @@ ACCEL = "/bench/sensors/acceleration/vertical"
 
 def test_lockstep_recorder_leaves_out_the_unlogged_cycle_as_the_in_process_run(tmp_path,
                                                                                ros_env):
-    program = tmp_path / "gated.yaml"
-    program.write_text(GATED)
-    ref = tmp_path / "inproc"
-    assert main(["run", "--config", str(DYNO), "--program", str(program), "--out", str(ref)]) == 0
-    dds = tmp_path / "dds"
-    code = launch(DYNO, program, record=dds, extra_env=ros_env, startup_timeout=120,
-                  stop_timeout=60, composed=True, lockstep=True, log_dir=tmp_path / "logs")
-    assert code == 0, "the lockstep program did not end done:\n" + _logs(tmp_path / "logs")
+    ref, dds = run_both(tmp_path, ros_env, GATED)
     # cycle 2 runs from 2.1 s to 3.9 s of the program; in-process nothing of it is in the bag
     ka, _ = truth_rows(ref)
     assert not ((ka > 2100) & (ka <= 3900)).any()

@@ -55,7 +55,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Sequence
+from typing import Any, Callable, Iterator, Sequence
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
@@ -287,6 +287,14 @@ class Recorder(Node):
         if self.gate is not None:
             return self._poll_gated(limit)
         taken = 0
+        for topic, msgtype, data, info in self._take_all(limit):
+            self._record(topic, msgtype, data, info)
+            taken += 1
+        return taken
+
+    def _take_all(self, limit: int) -> Iterator[tuple[str, str, bytes, Any]]:
+        """``(topic, type, data, info)`` of every message queued, topic by topic (at most
+        ``limit`` a topic), counting the polls that found a queue full."""
         for topic, sub in self._subs.items():
             if sub is None:
                 continue
@@ -298,33 +306,16 @@ class Recorder(Node):
                     got = handle.take_message(sub.msg_type, True)
                 if got is None:
                     break
-                self._record(topic, msgtype, got[0], got[1])
+                yield topic, msgtype, got[0], got[1]
                 n += 1
             if n >= self._depth.get(topic, limit + 1):
                 # the queue was full: older samples may have been replaced before this poll
                 self.queue_full[topic] = self.queue_full.get(topic, 0) + 1
-            taken += n
-        return taken
 
     def _poll_gated(self, limit: int) -> int:
         """:meth:`poll` with :attr:`gate`: everything queued is taken first, then written
         (in the same order) as far as the gate keeps it."""
-        batch: list[tuple[str, str, bytes, Any]] = []
-        for topic, sub in self._subs.items():
-            if sub is None:
-                continue
-            msgtype = self._types[topic]
-            handle = sub.handle
-            n = 0
-            for _ in range(limit):
-                with handle:
-                    got = handle.take_message(sub.msg_type, True)
-                if got is None:
-                    break
-                batch.append((topic, msgtype, got[0], got[1]))
-                n += 1
-            if n >= self._depth.get(topic, limit + 1):
-                self.queue_full[topic] = self.queue_full.get(topic, 0) + 1
+        batch = list(self._take_all(limit))
         if not batch:
             return 0
         now = self.get_clock().now().nanoseconds
