@@ -32,7 +32,8 @@ from clutch_twin.bag.imu import encode_imu_block
 from clutch_twin.bag.messages import CdrError
 from clutch_twin.nodes.common import NodeParamError, declare_dataclass_parameters, qos, run_node
 from clutch_twin.nodes.wiring import (
-    SAMPLES_QOS, TRUTH_JOINTS, BenchNode, JointStateDecoder, StampClock, sensor_acceleration)
+    SAMPLES_QOS, TRUTH_JOINTS, BenchNode, JointStateDecoder, StampClock, joint_columns,
+    sensor_acceleration)
 from clutch_twin.physics.accelerometer import Accelerometer, AccelerometerParams
 
 NODE_NAME = "accelerometer"
@@ -79,11 +80,8 @@ class AccelerometerNode(BenchNode):
                                 for n, (m, _) in self.sensors.items()) or "not recording")
 
     def _bind(self, names: tuple[str, ...]) -> None:
-        missing = [j for j in self._joints if j not in names]
-        if missing:
-            raise KeyError(f"no joint {', '.join(missing)} in {list(names)}")
+        self._index = tuple(joint_columns(names, self._joints))
         self._names = names
-        self._index = tuple(names.index(j) for j in self._joints)
 
     def _on_truth(self, raw: bytes) -> None:
         try:
@@ -93,9 +91,8 @@ class AccelerometerNode(BenchNode):
         except (CdrError, KeyError) as exc:
             self.rejector.reject(TRUTH_JOINTS, str(exc))
             return
-        dt = self.clock.dt(stamp)
+        dt = self.sample_dt(self.clock, TRUTH_JOINTS, stamp)
         if dt is None:
-            self.rejector.reject(TRUTH_JOINTS, f"stamp {stamp} ns is not after the previous one")
             return
         i_drum, i_spider, i_drive = self._index
         wd = vel[i_drum]

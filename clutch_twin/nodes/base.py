@@ -33,7 +33,7 @@ from clutch_twin.nodes.lockstep import (
 from clutch_twin.nodes.names import (
     BENCH_INFO, ESTOP, ESTOP_LATCHED, HEARTBEAT, PACKLESS_BENCHES, STATUS, TRUTH_JOINTS, command_range, command_topics)
 from clutch_twin.nodes.safety import EstopLatch, Watchdog
-from clutch_twin.nodes.schedule import PeriodSchedule
+from clutch_twin.nodes.schedule import PeriodSchedule, StampClock
 from clutch_twin.nodes.status import device_status, status_fields
 from clutch_twin.programs.executor import RUNNING
 
@@ -93,6 +93,14 @@ class BenchNode(Node):
         better here than in the first estop)."""
         text = f"up: packs {', '.join(self.packs)}, device period {self.period * 1e3:g} ms"
         self.get_logger().info(text + (f"; {detail}" if detail else ""))
+
+    def sample_dt(self, clock: StampClock, topic: str, stamp: int) -> float | None:
+        """Time [s] from the previous sample of ``clock`` to ``stamp`` [ns]; None (the
+        message rejected, naming ``topic``) when the stamp is not after the previous one."""
+        dt = clock.dt(stamp)
+        if dt is None:
+            self.rejector.reject(topic, f"stamp {stamp} ns is not after the previous one")
+        return dt
 
     def now_ns(self) -> int:
         """Node clock [ns] (sim time when ``use_sim_time``; in lockstep the handshake's

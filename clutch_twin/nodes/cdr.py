@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import struct
+from typing import Sequence
 
 from clutch_twin.bag.messages import decode_joint_state
 
@@ -15,6 +16,15 @@ _U32 = struct.Struct("<I")
 
 def _align(off: int, n: int) -> int:
     return off + (-(off - 4) % n)
+
+
+def joint_columns(names: Sequence[str], joints: Sequence[str]) -> list[int]:
+    """The index of each of ``joints`` in a JointState's ``names``; KeyError naming the
+    joints it lacks."""
+    missing = [j for j in joints if j not in names]
+    if missing:
+        raise KeyError(f"no joint {', '.join(missing)} in {list(names)}")
+    return [names.index(j) for j in joints]
 
 
 class JointStateDecoder:

@@ -72,9 +72,8 @@ class ClampLoadSensor(BenchNode):
         loads = [(self.channels[k], f) for k, f in zip(names, effort) if k in self.channels]
         if not loads:
             return                      # a wet pack's clamp force, or no actuator info yet
-        dt = self.clock.dt(stamp)
+        dt = self.sample_dt(self.clock, CLAMP_FORCE, stamp)
         if dt is None:
-            self.rejector.reject(CLAMP_FORCE, f"stamp {stamp} ns is not after the previous one")
             return
         for (sensor, _), f in loads:
             if self.rejector.accept(CLAMP_FORCE, f, 0.0):

@@ -55,9 +55,8 @@ class PressureSensor(BenchNode):
                 return
             if not self.rejector.accept(topic, pressure):
                 return
-            dt = clock.dt(stamp)
+            dt = self.sample_dt(clock, topic, stamp)
             if dt is None:
-                self.rejector.reject(topic, f"stamp {stamp} ns is not after the previous one")
                 return
             sensor.update(dt, pressure)
             if clock.due(stamp):

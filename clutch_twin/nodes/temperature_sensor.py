@@ -73,9 +73,8 @@ class TemperatureSensor(BenchNode):
                 return
             if not self.rejector.accept(topic, temperature, -273.15):
                 return
-            dt = clock.dt(stamp)
+            dt = self.sample_dt(clock, topic, stamp)
             if dt is None:
-                self.rejector.reject(topic, f"stamp {stamp} ns is not after the previous one")
                 return
             before, last[0] = last[0], temperature
             n = min(MAX_SUBSTEPS, int(round(dt / self.period))) if before is not None else 1

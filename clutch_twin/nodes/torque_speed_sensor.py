@@ -25,7 +25,8 @@ from sensor_msgs.msg import JointState
 from clutch_twin.bag.messages import CdrError, JointStateEncoder
 from clutch_twin.nodes.common import BENCH_QOS, declare_dataclass_parameters, run_node
 from clutch_twin.nodes.wiring import (
-    LOAD_SHAFT, SAMPLES_QOS, SHAFT_JOINTS, SHAFT_TOPICS, TACHOMETERS, TRUTH_JOINTS, BenchNode, JointStateDecoder, StampClock)
+    LOAD_SHAFT, SAMPLES_QOS, SHAFT_JOINTS, SHAFT_TOPICS, TACHOMETERS, TRUTH_JOINTS, BenchNode, JointStateDecoder, StampClock,
+    joint_columns)
 from clutch_twin.physics.sensors import TorqueSpeedSensorParams, speed_sensor, torque_sensor
 
 NODE_NAME = "torque_speed_sensor"
@@ -86,16 +87,12 @@ class TorqueSpeedSensor(BenchNode):
             stamp, names, _, vel, eff = self._decoder.decode(raw)
             if names is not self._names:
                 joints = [j for j, _ in self._tach] + [self._load[0]]
-                missing = [j for j in joints if j not in names]
-                if missing:
-                    raise KeyError(f"no joint {', '.join(missing)} in {list(names)}")
-                self._names, self._cols = names, [names.index(j) for j in joints]
+                self._names, self._cols = names, joint_columns(names, joints)
         except (CdrError, KeyError) as exc:
             self.rejector.reject(TRUTH_JOINTS, str(exc))
             return
-        dt = self.clock.dt(stamp)
+        dt = self.sample_dt(self.clock, TRUTH_JOINTS, stamp)
         if dt is None:
-            self.rejector.reject(TRUTH_JOINTS, f"stamp {stamp} ns is not after the previous one")
             return
         cols = self._cols
         for (_, sensor), i in zip(self._tach, cols):
@@ -111,11 +108,9 @@ class TorqueSpeedSensor(BenchNode):
             self.published += 1
 
     def _bind(self, names: tuple[str, ...]) -> None:
-        missing = [j for j in self._at.values() if j not in names]
-        if missing:
-            raise KeyError(f"no joint {', '.join(missing)} in {list(names)}")
+        cols = joint_columns(names, [self._at[s] for s in SHAFT_JOINTS])
         self._names = names
-        self._index = [(names.index(self._at[s]), *self.shafts[s]) for s in SHAFT_JOINTS]
+        self._index = [(i, *self.shafts[s]) for i, s in zip(cols, SHAFT_JOINTS)]
 
     def _on_truth(self, raw: bytes) -> None:
         try:
@@ -125,9 +120,8 @@ class TorqueSpeedSensor(BenchNode):
         except (CdrError, KeyError) as exc:
             self.rejector.reject(TRUTH_JOINTS, str(exc))
             return
-        dt = self.clock.dt(stamp)
+        dt = self.sample_dt(self.clock, TRUTH_JOINTS, stamp)
         if dt is None:
-            self.rejector.reject(TRUTH_JOINTS, f"stamp {stamp} ns is not after the previous one")
             return
         for i, speed, torque, _, _ in self._index:
             speed.update(dt, vel[i])

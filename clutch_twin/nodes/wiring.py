@@ -181,7 +181,7 @@ this module re-exports them for the node modules.
 from __future__ import annotations
 
 from clutch_twin.nodes.base import LATEST_QOS, STATUS_SUB_QOS, BenchNode
-from clutch_twin.nodes.cdr import JointField, JointStateDecoder
+from clutch_twin.nodes.cdr import JointField, JointStateDecoder, joint_columns
 from clutch_twin.nodes.common import qos
 from clutch_twin.nodes.names import (
     BENCH_INFO, BRAKE_COMMAND, BRAKE_TORQUE, CLAMP_FORCE, DIAGNOSTICS, ESTOP, ESTOP_LATCHED,
@@ -199,7 +199,7 @@ __all__ = [
     "ESTOP_LATCHED", "HEARTBEAT", "INFO_QOS", "LOAD_SHAFT", "LOAD_TORQUE", "LOAD_TORQUE_COMMAND",
     "TACHOMETERS", "sensor_acceleration", "LATEST_QOS", "MOTOR_TORQUE", "SAMPLES_QOS",
     "SHAFT_JOINTS", "SHAFT_TOPICS", "SPEED_COMMAND", "STATUS", "STATUS_SUB_QOS", "TORQUE_LIMIT",
-    "TRUTH_JOINTS", "BenchInfo", "BenchNode", "EstopLatch", "JointField", "JointStateDecoder",
+    "TRUTH_JOINTS", "BenchInfo", "BenchNode", "EstopLatch", "JointField", "JointStateDecoder", "joint_columns",
     "Overruns", "PeriodSchedule", "StampClock", "Watchdog", "bench_info_status",
     "command_range", "command_topics", "device_status", "parse_bench_info", "program_status",
     "sensor_pressure", "sensor_temperature", "status_fields", "truth_pressure",
