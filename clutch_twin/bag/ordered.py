@@ -51,6 +51,13 @@ class LogTimeQueue:
                            f"comes after the {self._cut} ns already written")
         self._messages.append((handle, stamp_ns, data))
 
+    def queued_stamps(self, handle: TopicHandle) -> np.ndarray:
+        """Stamps [ns] of the block messages of ``handle`` queued and not written yet."""
+        parts = self._blocks.get(handle) or []
+        if not parts:
+            return np.empty(0, dtype=np.int64)
+        return parts[0][0] if len(parts) == 1 else np.concatenate([p[0] for p in parts])
+
     def write_before(self, cut_ns: int) -> None:
         """Write every queued message with log time < ``cut_ns`` [ns], merged by log time."""
         cut_ns = max(int(cut_ns), self._cut)

@@ -162,7 +162,9 @@ class BagWriter:
     ``out`` is the bag directory to create, ``storage`` ``"mcap"`` (default) or
     ``"sqlite3"``; ``force`` replaces an existing bag at ``out`` once the new
     one is complete.  ``compression`` (mcap only) compresses chunks with
-    ``"lz4"`` or ``"zstd"``; ``typestore`` defaults to rosbags' Jazzy store.
+    ``"lz4"`` or ``"zstd"``; ``typestore`` defaults to rosbags' Jazzy store;
+    ``chunk_size`` (mcap only) is the uncompressed chunk size [bytes] at which a
+    chunk is closed.
 
     Use it as a context manager::
 
@@ -172,7 +174,8 @@ class BagWriter:
     """
 
     def __init__(self, out: Path | str, storage: str = "mcap", force: bool = False, *,
-                 compression: str = "none", typestore: Any = None) -> None:
+                 compression: str = "none", typestore: Any = None,
+                 chunk_size: int = 1 << 20) -> None:
         self._closed = True
         if storage not in STORAGES:
             raise BagError(f"storage {storage!r} is not one of {', '.join(STORAGES)}")
@@ -193,7 +196,8 @@ class BagWriter:
         self._file_name = f"{self.path.name}_0{'.mcap' if storage == 'mcap' else '.db3'}"
         file_path = self.partial_path / self._file_name
         try:
-            self._storage: _Storage = (_McapStorage(file_path, compression) if storage == "mcap"
+            self._storage: _Storage = (_McapStorage(file_path, compression, chunk_size)
+                                       if storage == "mcap"
                                        else _Sqlite3Storage(file_path))
         except BaseException:
             shutil.rmtree(self.partial_path, ignore_errors=True)

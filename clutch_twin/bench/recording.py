@@ -16,6 +16,12 @@ the DESIGN §3 topic table's order), then the order recorded.  Messages at the
 stamp of the window's last period wait for the next window, so this order
 does not depend on where the windows fall.  A streaming reader (``mcap cat``,
 ``ros2 bag play``) never sees log time go backwards.
+
+Blocks (issue 14 item 4): a compiled period loop hands many periods of one
+topic at once to :meth:`BenchRecording.block` and applies the window rule with
+:meth:`BenchRecording.end_block`; the bag is byte-identical to the one the same
+samples written period by period give, whatever the block sizes (the windows
+are cut at the same samples).
 """
 from __future__ import annotations
 
@@ -24,6 +30,7 @@ from typing import Mapping, Sequence
 import numpy as np
 
 from ..bag.bulk import FixedLayout
+from ..bag.errors import BagError
 from ..bag.ordered import LogTimeQueue
 from ..bag.messages import (JointStateEncoder, encode_bool, encode_float64, encode_fluid_pressure,
                             encode_image_32fc1, encode_status, encode_temperature)
@@ -33,12 +40,45 @@ from ..bag.writer import BagWriter
 
 
 class _Buffered:
-    """Stamps and float values of one fixed-layout topic awaiting serialization."""
+    """Stamps and float values of one fixed-layout topic awaiting serialization.
+
+    Samples appended one by one go into the lists ``stamps`` / ``values``
+    (flat, ``layout.n_values`` per sample); numpy blocks into ``blocks``.  A
+    block first moves what the lists hold into ``blocks``, so the samples stay
+    in the order recorded.
+    """
 
     def __init__(self, layout: FixedLayout) -> None:
         self.layout = layout
         self.stamps: list[int] = []
         self.values: list[float] = []
+        self.blocks: list[tuple[np.ndarray, np.ndarray]] = []
+
+    def _lists_to_block(self) -> None:
+        n = len(self.stamps)
+        if n:
+            self.blocks.append((np.array(self.stamps, dtype=np.int64),
+                                np.array(self.values, dtype=np.float64).reshape(n, self.layout.n_values)))
+            self.stamps.clear()           # in place: period() holds references to the lists
+            self.values.clear()
+
+    def add_block(self, stamps: np.ndarray, values: np.ndarray) -> None:
+        self._lists_to_block()
+        self.blocks.append((stamps, values))
+
+    def take(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """Every buffered sample as (stamps (N,) int64, values (N, n_values) float64), emptied."""
+        self._lists_to_block()
+        blocks = self.blocks
+        if not blocks:
+            return None
+        if len(blocks) == 1:
+            stamps, values = blocks[0]
+        else:
+            stamps = np.concatenate([b[0] for b in blocks])
+            values = np.concatenate([b[1] for b in blocks])
+        blocks.clear()
+        return stamps, values
 
 
 class BenchRecording:
@@ -78,6 +118,9 @@ class BenchRecording:
         self._namespace = namespace
         self.packs = list(packs)
         self._periodic: tuple | None = None
+        self._js_extra = 0
+        """truth/joint_states samples since the last window not in the period() list
+        (in blocks, or queued at or after the last cut)."""
         self.count = 0
 
     # ------------------------------------------------------------ periodic
@@ -94,11 +137,10 @@ class BenchRecording:
         if bufs is None:
             bufs = self._periodic = self._bind()
         (js, si, so, tp, sp, tt, st) = bufs
-        if len(js[0]) >= self.window:
+        if len(js[0]) + self._js_extra >= self.window:
             # a window: everything before this period, merged by log time; what comes at
             # this stamp (an e-stop recorded just before) waits for the next window
-            self.flush_periodic()
-            self._queue.write_before(stamp_ns)
+            self._windows(stamp_ns)
         js[0].append(stamp_ns)
         v = js[1]
         v.extend(truth.position)
@@ -134,6 +176,71 @@ class BenchRecording:
                 pair("sensors/torque_speed/output"),
                 [pair(f"truth/pressure/{k}") for k in ks], [pair(f"sensors/pressure/{k}") for k in ks],
                 [pair(f"truth/temperature/{k}") for k in ks], [pair(f"sensors/temperature/{k}") for k in ks])
+
+    # -------------------------------------------------------------- blocks
+    def block(self, rel: str, stamps_ns: np.ndarray, values: np.ndarray) -> None:
+        """Append ``m`` samples of the periodic topic ``rel`` (a fixed-layout topic such as
+        ``truth/joint_states``, ``sensors/torque_speed/input``, ``truth/pressure/k1``,
+        ``sensors/clamp_load/k1``, ``truth/plates/k1``) at once.
+
+        ``stamps_ns`` (m,) [ns] increasing, after the samples of ``rel`` buffered so
+        far; ``values`` (m, n_values) float64, each row laid out as :meth:`period`
+        / :meth:`plates` fill it (joint states: positions, velocities, efforts;
+        torque_speed: speed, torque; pressure and temperature: value, variance 0.0;
+        clamp_load: the axial force).  Equivalent to ``m`` per-sample appends (the
+        arrays are copied).  Call :meth:`end_block` before the next period is recorded.
+        """
+        b = self._buf.get(rel)
+        if b is None:
+            raise BagError(f"{self.writer.path}: {rel!r} is not a periodic topic of this "
+                           f"recording (one of {', '.join(self._buf)})")
+        stamps = np.array(stamps_ns, dtype=np.int64).reshape(-1)
+        m = stamps.shape[0]
+        vals = np.array(values, dtype=np.float64)
+        if vals.shape != (m, b.layout.n_values):
+            raise BagError(f"{self.writer.path}: a block of {rel} needs values of shape "
+                           f"({m}, {b.layout.n_values}) for {m} stamps, got {vals.shape}")
+        if not m:
+            return
+        b.add_block(stamps, vals)
+        if rel == "truth/joint_states":
+            self._js_extra += m
+
+    def end_block(self, next_stamp_ns: int) -> None:
+        """The window rule of :meth:`period` after blocks: ``next_stamp_ns`` [ns] is the stamp of
+        the next period, not recorded yet.
+
+        Call it once every period before ``next_stamp_ns`` (blocks or :meth:`period`) and
+        every event before ``next_stamp_ns`` (commands, status at the last period's stamp)
+        are recorded, before the period at ``next_stamp_ns``.  The windows are cut where
+        recording period by period would cut them: after every ``window`` joint-state
+        samples, at the stamp of the sample that follows.
+        """
+        if len(self._buf["truth/joint_states"].stamps) + self._js_extra >= self.window:
+            self._windows(int(next_stamp_ns))
+
+    def _windows(self, next_stamp_ns: int | None) -> None:
+        """Cut every window due before the period at ``next_stamp_ns`` [ns] (None: the end of
+        the recording, where a full last window is written by :meth:`flush`)."""
+        if not self._js_extra and next_stamp_ns is not None:
+            # only period() samples: exactly one window, ending before this period
+            self.flush_periodic()
+            self._queue.write_before(next_stamp_ns)
+            return
+        self.flush_periodic()
+        stamps = self._queue.queued_stamps(self.handles["truth/joint_states"])
+        if next_stamp_ns is not None and stamps.size and int(stamps[-1]) >= next_stamp_ns:
+            raise BagError(f"{self.writer.path}: end_block({next_stamp_ns}) after a joint-state "
+                           f"sample at {int(stamps[-1])} ns (the next period must not be recorded yet)")
+        w = self.window
+        p = stamps.shape[0]
+        for i in range(w, p, w):
+            self._queue.write_before(int(stamps[i]))
+        if p % w == 0 and next_stamp_ns is not None:
+            self._queue.write_before(next_stamp_ns)
+            self._js_extra = 0
+        else:
+            self._js_extra = p % w if p % w else min(p, w)
 
     def add_plates(self, k: str, joint_names: Sequence[str]) -> None:
         """Register ``truth/plates/<k>`` and ``truth/temperature_field/<k>`` (a stacked pack)."""
@@ -184,17 +291,17 @@ class BenchRecording:
 
     # --------------------------------------------------------------- output
     def _write_block(self, rel: str, b: _Buffered) -> None:
-        n = len(b.stamps)
-        if not n:
+        taken = b.take()
+        if taken is None:
             return
-        stamps = np.array(b.stamps, dtype=np.int64)
-        values = np.array(b.values, dtype=np.float64).reshape(n, b.layout.n_values)
+        stamps, values = taken
         self._queue.block(self.handles[rel], stamps, b.layout.encode_many(stamps, values))
-        self.count += n
-        b.stamps.clear()
-        b.values.clear()
+        self.count += stamps.shape[0]
 
     def flush(self) -> None:
         """Serialize and write everything buffered (the end of the recording)."""
+        if self._js_extra:
+            self._windows(None)        # the windows inside the last blocks
         self.flush_periodic()
         self._queue.write_all()
+        self._js_extra = 0
