@@ -202,6 +202,12 @@ def _motor_cases():
         ("electric_no_lag", DriveMotorParams(torque_time_constant=0.0)),
         ("diesel", DriveMotorParams(motor_type="diesel")),
         ("diesel_no_lag", DriveMotorParams(motor_type="diesel", torque_time_constant=0.0)),
+        # whole numbers in a params file stay ints in the dataclass
+        ("electric_ints", DriveMotorParams(rated_power=45000, max_speed=520, max_torque=2000,
+                                           speed_kp=20, speed_ki=400)),
+        ("diesel_ints", DriveMotorParams(motor_type="diesel", governed_speed=230, governor_droop=1,
+                                         diesel_max_torque=600, diesel_friction_torque=50,
+                                         idle_speed=80)),
     ]
     return cases
 
@@ -284,6 +290,8 @@ def _brake_cases():
         ("default", PowderBrakeParams()),
         ("no_lag", PowderBrakeParams(time_constant=0.0)),
         ("no_hysteresis", PowderBrakeParams(hysteresis=0.0, residual_torque=0.0)),
+        ("ints", PowderBrakeParams(torque_per_amp=1800, current_offset=0, rated_current=3,
+                                   rated_torque=5000, max_slip_power=45000)),
     ]
 
 
