@@ -8,7 +8,8 @@
 2. Cost per call: 10^5 calls of each kernel inside one ``@njit`` loop (how the
    compiled per-chunk period loop calls them), best of 5, in ns per call, next to the
    same step of the Python object called from Python and the kernel called from
-   Python (numba's dispatch).
+   Python (numba's dispatch); and what packing and unpacking one device costs (the
+   price of handing a period to Python and back).
 
 Wall time and CPU time (``time.process_time``) are both printed: the machine may be
 shared.  Run: .venv/bin/python benchmarks/device_kernels_speed.py
@@ -171,6 +172,16 @@ def per_call() -> None:
             line += (f"   kernel from Python {(time.perf_counter() - w0) / py_n * 1e9:5.0f} / "
                      f"{(time.process_time() - c0) / py_n * 1e9:5.0f} ns")
         print(line + f"   (loop compile {t_compile:.1f} s)")
+    print(f"pack + unpack of one device (Python, {py_n} times; wall / CPU ns)")
+    for name, obj, n, pack, params, *_ in cases:
+        unpack = getattr(D, pack.__name__.replace("_pack", "_unpack"))
+        o, s = copy.deepcopy(obj), np.zeros(n)
+        w0, c0 = time.perf_counter(), time.process_time()
+        for _ in range(py_n):
+            pack(o, s)
+            unpack(o, s)
+        print(f"  {name.split()[0]:28s} {(time.perf_counter() - w0) / py_n * 1e9:6.0f} / "
+              f"{(time.process_time() - c0) / py_n * 1e9:6.0f} ns")
 
 
 def main() -> int:

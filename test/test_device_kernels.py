@@ -541,6 +541,39 @@ def test_sensor_noise_is_cached_per_block():
     assert b is not a and b.tolist() == x._noise
 
 
+# ------------------------------------------------------------------ pack / unpack
+_TRIPLES = {"valve": (D.VALVE_N, D.valve_pack, D.valve_unpack),
+            "motor": (D.MOTOR_N, D.motor_pack, D.motor_unpack),
+            "brake": (D.BRAKE_N, D.brake_pack, D.brake_unpack),
+            "thermal": (D.THERMAL_N, D.thermal_pack, D.thermal_unpack),
+            "sensor": (D.SENSOR_N, D.sensor_pack, D.sensor_unpack)}
+
+
+def _hmcvt_devices():
+    dev = _bench("hmcvt")
+    return {"valve": dev.valves["k2"], "motor": dev.motor, "brake": dev.brake,
+            "thermal": dev.plant.thermal["k2"], "sensor": dev.pressure_sensors["k2"]}
+
+
+@pytest.mark.parametrize("kind", sorted(_TRIPLES))
+@pytest.mark.parametrize("stepped", [False, True])
+def test_pack_then_unpack_leaves_the_object_as_it_was(kind, stepped):
+    obj = copy.deepcopy(_hmcvt_devices()[kind])
+    if stepped:                          # the dt caches filled, odd values in the counters
+        step = {"valve": lambda o: o.step(DT, 0.8), "motor": lambda o: o.step(DT, 150.0),
+                "brake": lambda o: o.step(DT, 2.0, 300.0), "thermal": lambda o: o.step(DT, 7e3),
+                "sensor": lambda o: (o.update(DT, 4e6), o.read())}[kind]
+        for _ in range(37):
+            step(obj)
+    n, pack, unpack = _TRIPLES[kind]
+    before = copy.deepcopy(obj)
+    s = np.full(n, np.nan)
+    pack(obj, s)
+    assert not np.isnan(s).any()
+    unpack(obj, s)
+    assert_same_vars(before, obj)
+
+
 # --------------------------------------------------------------------- supported
 class _OwnValve(ClutchHydraulics):
     pass
