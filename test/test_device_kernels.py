@@ -11,6 +11,7 @@ import copy
 import functools
 import math
 import os
+import re
 import subprocess
 import sys
 import zlib
@@ -572,6 +573,45 @@ def test_pack_then_unpack_leaves_the_object_as_it_was(kind, stepped):
     assert not np.isnan(s).any()
     unpack(obj, s)
     assert_same_vars(before, obj)
+
+
+def _doc_tables():
+    """{device: [(slot, attribute)]} from device_state's docstring tables."""
+    tables, kind = {}, None
+    names = {"Valve": "valve", "Drive motor": "motor", "Powder brake": "brake",
+             "Plate temperatures": "thermal", "Sensor": "sensor"}
+    for line in D.__doc__.splitlines():
+        for head, k in names.items():
+            if line.startswith(head + " ("):
+                kind = k
+                tables[k] = []
+        m = re.match(r"^(\d+)(?:-(\d+))?\s+(\w+)\s", line)
+        if kind and m:
+            first, last = int(m.group(1)), int(m.group(2) or m.group(1))
+            tables[kind] += [(i, m.group(3), i - first) for i in range(first, last + 1)]
+    return tables
+
+
+@pytest.mark.parametrize("kind", sorted(_TRIPLES))
+def test_docstring_tables_name_the_slots_pack_writes(kind):
+    obj = copy.deepcopy(_hmcvt_devices()[kind])
+    rows = _doc_tables()[kind]
+    n, pack, _ = _TRIPLES[kind]
+    assert [r[0] for r in rows] == list(range(n))
+    for slot, attr, j in rows:            # a distinct marker in each attribute in turn
+        saved = getattr(obj, attr)
+        if isinstance(saved, tuple):
+            setattr(obj, attr, saved[:j] + (1234.5,) + saved[j + 1:])
+        elif attr == "limit":
+            setattr(obj, attr, "speed")
+        else:
+            setattr(obj, attr, 3 if isinstance(saved, (bool, int)) else 1234.5)
+        s = np.zeros(n)
+        pack(obj, s)
+        want = {"limit": D.LIMIT_CODES.index("speed")}.get(attr, 3 if isinstance(
+            saved, (bool, int)) else 1234.5)
+        assert s[slot] == want, (slot, attr)
+        setattr(obj, attr, saved)
 
 
 # --------------------------------------------------------------------- supported

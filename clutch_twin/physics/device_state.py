@@ -16,87 +16,114 @@ object's own dt cache: the kernel copies the constants of ``p`` into them when
 
 Valve (:class:`~.hydraulics.ClutchHydraulics`), ``VALVE_N = 13``:
 
-====  ==================  =======  ==============================================
-slot  attribute           unit     meaning
-====  ==================  =======  ==============================================
- 0    pressure            Pa       chamber pressure
- 1    valve_pressure      Pa       valve outlet pressure (lagging set-point)
- 2    command             -        last command, clipped to [0, 1]
- 3    estopped            0/1      e-stop latch (outlet at 0 until reset)
- 4    flow                m^3/s    valve flow into the chamber at the step's end
- 5    leak_flow           m^3/s    leakage out of the chamber
- 6    _dt                 s        dt the cache below belongs to (-1: none)
- 7    _ev                 -        exp(-dt/valve_time_constant)
- 8    _ed                 -        exp(-dt/drain_time_constant)
- 9    _wv_oil             -        rising response weight, oil phase
-10    _wv_fill            -        rising response weight, fill phase
-11    _wd_oil             -        falling response weight, oil phase
-12    _wd_fill            -        falling response weight, fill phase
-====  ==================  =======  ==============================================
+=====  ====================  ========  =========================================
+slot   attribute             unit      meaning
+=====  ====================  ========  =========================================
+0      pressure              Pa        chamber pressure
+1      valve_pressure        Pa        valve outlet pressure (lagging set-point)
+2      command               -         last command, clipped to [0, 1]
+3      estopped              0/1       e-stop latch (outlet at 0 until reset)
+4      flow                  m^3/s     valve flow into the chamber at the step's end
+5      leak_flow             m^3/s     leakage out of the chamber
+6      _dt                   s         dt the cache below belongs to (-1: none)
+7      _ev                   -         exp(-dt/valve_time_constant)
+8      _ed                   -         exp(-dt/drain_time_constant)
+9      _wv_oil               -         rising response weight, oil phase
+10     _wv_fill              -         rising response weight, fill phase
+11     _wd_oil               -         falling response weight, oil phase
+12     _wd_fill              -         falling response weight, fill phase
+=====  ====================  ========  =========================================
 
 Drive motor (:class:`~.motor.DriveMotor`), ``MOTOR_N = 9``:
 
-====  ==================  =======  ==============================================
- 0    _dt                 s        dt of the cached lag factor (-1: none)
- 1    _alpha              -        1 - exp(-dt/torque_time_constant)
- 2    _integral           N*m      speed-controller integrator (electric)
- 3    _ref                N*m      torque reference before the lag
- 4    torque              N*m      last output torque
- 5    power               W        torque*speed
- 6    limit               code     index in :data:`LIMIT_CODES`
- 7    speed_setpoint      rad/s    speed command after clipping
- 8    estopped            0/1      safe-torque-off / fuel-cut latch
-====  ==================  =======  ==============================================
+=====  ====================  ========  =========================================
+slot   attribute             unit      meaning
+=====  ====================  ========  =========================================
+0      _dt                   s         dt of the cached lag factor (-1: none)
+1      _alpha                -         1 - exp(-dt/torque_time_constant)
+2      _integral             N*m       speed-controller integrator (electric)
+3      _ref                  N*m       torque reference before the lag
+4      torque                N*m       last output torque
+5      power                 W         torque*speed
+6      limit                 code      index in :data:`LIMIT_CODES`
+7      speed_setpoint        rad/s     speed command after clipping
+8      estopped              0/1       safe-torque-off / fuel-cut latch
+=====  ====================  ========  =========================================
 
 Powder brake (:class:`~.brake.PowderBrake`), ``BRAKE_N = 13``:
 
-====  ==================  =======  ==============================================
- 0    _dt                 s        dt of the cached lag factor (-1: none)
- 1    _alpha              -        1 - exp(-dt/time_constant)
- 2    _play               A        play-operator current (hysteresis)
- 3    torque              N*m      brake torque magnitude
- 4    target_torque       N*m      static torque + hysteresis, before the coil lag
- 5    current             A        applied current magnitude
- 6    saturated           0/1      characteristic at rated_torque
- 7    slip_power          W        torque*|speed|
- 8    slip_power_exceeded 0/1      slip power above max_slip_power now
- 9    max_slip_power_seen W        largest slip power so far
-10    overpower_time      s        cumulative time above max_slip_power
-11    overpower_events    count    excursions above max_slip_power
-12    estopped            0/1      coil de-energised until reset
-====  ==================  =======  ==============================================
+=====  ====================  ========  =========================================
+slot   attribute             unit      meaning
+=====  ====================  ========  =========================================
+0      _dt                   s         dt of the cached lag factor (-1: none)
+1      _alpha                -         1 - exp(-dt/time_constant)
+2      _play                 A         play-operator current (hysteresis)
+3      torque                N*m       brake torque magnitude
+4      target_torque         N*m       static torque + hysteresis, before the coil lag
+5      current               A         applied current magnitude
+6      saturated             0/1       characteristic at rated_torque
+7      slip_power            W         torque*|speed|
+8      slip_power_exceeded   0/1       slip power above max_slip_power now
+9      max_slip_power_seen   W         largest slip power so far
+10     overpower_time        s         cumulative time above max_slip_power
+11     overpower_events      count     excursions above max_slip_power
+12     estopped              0/1       coil de-energised until reset
+=====  ====================  ========  =========================================
 
 Plate temperatures (:class:`~.thermal.PlateThermal`), ``THERMAL_N = 13``:
 
-====  ==================  =======  ==============================================
- 0    steel_temperature   degC     steel-plate node
- 1    friction_temperature degC    friction-plate node
- 2    oil_temperature     degC     sump temperature (may change between steps)
- 3    heat_in             J        cumulative friction heat
- 4    heat_to_oil         J        cumulative heat to the oil
- 5    heat_flux           W/m^2    last step's flux P/friction_area
- 6    _dt                 s        dt of the cached matrix (-1: none)
- 7-12 _m                  W/K      (C_G/dt, C_m/dt, a11, a22, G_c, det)
-====  ==================  =======  ==============================================
+=====  ====================  ========  =========================================
+slot   attribute             unit      meaning
+=====  ====================  ========  =========================================
+0      steel_temperature     degC      steel-plate node
+1      friction_temperature  degC      friction-plate node
+2      oil_temperature       degC      sump temperature (may change between steps)
+3      heat_in               J         cumulative friction heat
+4      heat_to_oil           J         cumulative heat to the oil
+5      heat_flux             W/m^2     last step's flux P/friction_area
+6      _dt                   s         dt of the cached matrix (-1: none)
+7-12   _m                    W/K       (C_G/dt, C_m/dt, a11, a22, G_c, det)
+=====  ====================  ========  =========================================
 
 Sensor (:class:`~.sensors.Sensor`), ``SENSOR_N = 9`` (the noise buffer stays
 in Python, :func:`sensor_noise` gives it as an array; ``value`` must not be None):
 
-====  ==================  =======  ==============================================
- 0    value               unit     lagged, noise-free measurand
- 1    _dt                 s        dt of the cached lag factor (-1: none)
- 2    _alpha              -        1 - exp(-dt/time_constant)
- 3    _acc                unit*s   averaging accumulator (integral of value)
- 4    _acc_t              s        averaging accumulator (time)
- 5    saturated           0/1      last reading's measurand out of range
- 6    saturation_count    count    readings out of range so far
- 7    reading_count       count    readings so far
- 8    _next               index    next noise sample in the buffer
-====  ==================  =======  ==============================================
+=====  ====================  ========  =========================================
+slot   attribute             unit      meaning
+=====  ====================  ========  =========================================
+0      value                 unit      lagged, noise-free measurand
+1      _dt                   s         dt of the cached lag factor (-1: none)
+2      _alpha                -         1 - exp(-dt/time_constant)
+3      _acc                  unit*s    averaging accumulator (integral of value)
+4      _acc_t                s         averaging accumulator (time)
+5      saturated             0/1       last reading's measurand out of range
+6      saturation_count      count     readings out of range so far
+7      reading_count         count     readings so far
+8      _next                 index     next noise sample in the buffer
+=====  ====================  ========  =========================================
 
-The constants (``*P_*`` slot names below) are documented where they are
-collected.  :func:`layout_digest` fingerprints every slot number; the kernels
-module checks it at import (numba's disk cache does not see a change here).
+Constants ``p`` (``*_params(obj, dt)``; the first slots are dt and the values of the
+dt cache for that dt, in the order of the state's cache slots; flags are 0.0/1.0):
+
+* valve, ``VALVE_P = 19``: 0 dt [s], 1-6 ``_ev, _ed, _wv_oil, _wv_fill, _wd_oil,
+  _wd_fill`` [-], 7 proportional, 8 line pressure [Pa], 9 charge flow [m^3/s], 10
+  conductance G [m^3/(s*Pa)], 11 leak coefficient [m^3/(s*Pa)], 12 valve pressure drop
+  [Pa], 13 piston area [m^2], 14 rest and 15 kiss pressure [Pa], 16 oil and 17 fill
+  capacitance [m^3/Pa], 18 piston force output;
+* motor, ``MOTOR_P = 14``: 0 dt [s], 1 lag factor [-], 2 diesel, 3 rated power [W],
+  4 max speed [rad/s], 5 max torque [N*m], 6 kp [N*m*s/rad], 7 ki [N*m/rad], 8 governed
+  speed [rad/s], 9 droop [-], 10 diesel full-load and 11 friction torque [N*m], 12 idle
+  speed [rad/s], 13 friction fade speed [rad/s];
+* brake, ``BRAKE_P = 9``: 0 dt [s], 1 lag factor [-], 2 rated current [A], 3 play
+  half-width [A], 4 torque per amp [N*m/A], 5 current offset [A], 6 rated torque and
+  7 residual torque [N*m], 8 max slip power [W];
+* thermal, ``THERMAL_P = 11``: 0 dt [s], 1-6 ``_m`` for dt [W/K], 7 gamma [-], 8 steel
+  and 9 friction plates' cooling conductance h*A [W/K], 10 friction area [m^2];
+* sensor, ``SENSOR_P = 8``: 0 dt [s], 1 lag factor [-], 2 averaging, 3 noise sigma of a
+  reading, 4 dead band, 5 resolution, 6 range min, 7 range max [unit of the channel].
+
+:func:`layout_digest` fingerprints every slot number; the kernels module checks it at
+import (numba's disk cache does not see a change in this file).
 """
 from __future__ import annotations
 
