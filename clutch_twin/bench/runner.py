@@ -125,7 +125,11 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
     efforts: dict[str, list[float]] = {k: [] for k in packs}
     powers: dict[str, float] = {k: 0.0 for k in packs}
     max_temp: dict[str, float] = dict(dev.truth.temperature)
-    pack_cols = [(k, dev.truth.names.index(k), efforts[k].append) for k in packs]
+    pack_cols = [(k, dev.truth.names.index(k), efforts[k]) for k in packs]
+    fast = _fast_loop(dev, drive, every, ctl_every)
+    fast_wait = 0                   # periods to run in Python before trying the kernel again
+    fast_miss = 0
+    block_open = False              # blocks recorded since the last window check (end_block due)
     n = 0
     bar = progress(total=None, desc=f"run {program.name}", unit="s simulated",
                    quiet=not progress_bar, delay=2.0)
@@ -135,6 +139,26 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
         cmds = ex.update(dev.measurements())
         prev_cmds = None
         while True:
+            if fast is not None and n and not dev.estopped:
+                if fast_wait:
+                    fast_wait -= 1
+                else:
+                    w = ex.watch()
+                    done = 0
+                    if w is not None:
+                        t_start = dev.t
+                        done, _ = fast.run(n, min(max_steps - n, CHUNK), cmds, w, ex)
+                        if done:
+                            _record_chunk(fast, rec, n, done, t_start, cmds, ex, last_sent, every,
+                                          pack_cols, powers, max_temp, block_open)
+                            block_open = rec is not None
+                            n += done
+                            bar.update((n // bar_every - (n - done) // bar_every) * bar_every * period)
+                    if done:
+                        fast_miss = 0
+                    else:               # nothing quiet here: back off (1, 2, 4 .. 64 periods)
+                        fast_wait = min(64, 1 << fast_miss)
+                        fast_miss += 1
             stamp = int(round(dev.t * NS)) if n else 0
             # -- controller side (at t): commands as sent
             if n % ctl_every == 0 and n:
@@ -168,6 +192,9 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
             if n % ir_every == 0:
                 dev.read_temperatures()
             if rec is not None:
+                if block_open:
+                    rec.end_block(int(round(tr.t * NS)))
+                    block_open = False
                 rec.period(int(round(tr.t * NS)), tr, readings, [v.pressure for _, v in valves],
                            n % fast_every == 0, n % p_every == 0, n % tt_every == 0, n % ir_every == 0)
                 for k, el in stacked:
@@ -179,8 +206,8 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
             eff = tr.effort
             fp = plant.friction_power
             temp = tr.temperature
-            for k, col, append in pack_cols:
-                append(eff[col])
+            for k, col, eff_k in pack_cols:
+                eff_k.append(eff[col])
                 if fp[k] > powers[k]:
                     powers[k] = fp[k]
                 if k in temp and temp[k] > max_temp[k]:
@@ -226,6 +253,88 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
         warnings.append(f"stopped at the maximum duration of {max_duration:g} s before the program ended")
     return RunResult(Path(out) if out is not None else None, dev.t, st.state, st.reason, summary,
                      rec.count if rec is not None else 0, warnings)
+
+
+#: periods per call of the compiled loop (its output rows)
+CHUNK = 2000
+
+
+def _fast_loop(dev: BenchDevices, drive: DriveTraces | None, every: dict[str, int], ctl_every: int) -> Any:
+    """The compiled period loop for ``dev`` (:mod:`.compiled`), or None where it does not apply."""
+    from .compiled import BenchKernel, why_not
+    if why_not(dev, drive) is not None:
+        return None
+    return BenchKernel(dev, every, ctl_every)
+
+
+def _stamps(t: Any) -> Any:
+    """``int(round(t * NS))`` of every time in array ``t`` [s] (what the Python loop stamps:
+    ``numpy.rint`` rounds half to even as ``round`` does), as int64."""
+    import numpy as np
+    return np.rint(t * NS).astype(np.int64)
+
+
+def _record_chunk(fast: Any, rec: BenchRecording | None, n0: int, done: int, t_start: float,
+                  cmds: Commands, ex: ProgramExecutor, last_sent: dict[str, float],
+                  every: dict[str, int], pack_cols: list, powers: dict[str, float],
+                  max_temp: dict[str, float], block_open: bool) -> None:
+    """What the Python loop records and sums up in periods ``n0 .. n0 + done - 1``, from the
+    compiled loop's output rows (the commands and the status are constant in them).
+
+    The window check of these blocks (:meth:`BenchRecording.end_block`) is left to whatever
+    records the next period, once the events before it (its controller tick) are recorded."""
+    import numpy as np
+    L = fast.L
+    OT = fast.OT[:done]
+    OJ = fast.OJ[:done]
+    nj = L.joints
+    for k, col, eff_k in pack_cols:
+        eff_k.extend(OJ[:, 2 * nj + col].tolist())
+    elements = L.elements
+    for k in powers:
+        if k in elements:
+            p = float(fast.OFP[:done, elements.index(k)].max())
+            if p > powers[k]:
+                powers[k] = p
+    for j, k in enumerate(L.thermal):
+        if k in max_temp:
+            x = float(fast.OTT[:done, j].max())
+            if x > max_temp[k]:
+                max_temp[k] = x
+    if rec is None:
+        return
+    s = _stamps(OT)
+    stamps = s.tolist()
+    ticks = [int(round(t_start * NS))] + stamps[:-1]            # each period's controller tick
+    hb, st_every = every["heartbeat"], every["status"]
+    st = ex.status
+    for i in range(done):
+        n = n0 + i
+        if n % hb == 0:
+            _record_commands(rec, ticks[i], cmds, last_sent, True)
+        if n % st_every == 0:
+            rec.status(ticks[i], st.program, st.state, st.step_index, st.step_name, st.reason)
+    if block_open:
+        rec.end_block(stamps[0])
+    m = np.arange(n0 + 1, n0 + done + 1)
+    OR = fast.OR[:done]
+    nv = L.nv
+    rec.block("truth/joint_states", s, OJ)
+    zeros = np.zeros(done)
+    for j, k in enumerate(L.packs):
+        rec.block(f"truth/pressure/{k}", s, np.column_stack((fast.OP[:done, j], zeros)))
+    fast_rows = m % every["fast"] == 0
+    for j, side in enumerate(("input", "output")):
+        rec.block(f"sensors/torque_speed/{side}", s[fast_rows],
+                  np.column_stack((OR[fast_rows, j], OR[fast_rows, 2 + j])))
+    for due, kind, col in (("pressure", "sensors/pressure", 4), ("truth_temp", "truth/temperature", -1),
+                           ("ir", "sensors/temperature", 4 + nv)):
+        rows = m % every[due] == 0
+        if not rows.any():
+            continue
+        for j, k in enumerate(L.packs):
+            v = fast.OTT[:done][rows, L.thermal.index(k)] if col < 0 else OR[rows, col + j]
+            rec.block(f"{kind}/{k}", s[rows], np.column_stack((v, np.zeros(len(v)))))
 
 
 def _record_commands(rec: BenchRecording, stamp: int, cmds: Commands, last: dict[str, float],

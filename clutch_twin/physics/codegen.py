@@ -222,14 +222,29 @@ def generate(dl: "Driveline", key: tuple[int, ...], P: np.ndarray, L: np.ndarray
             taus.append("0.0")
     emit("        return [" + ", ".join(f"a{i}" for i in range(n)) + "], [" + ", ".join(taus) + "]")
     src = "\n".join(lines)
+    plain = len(ns) == len(BUILTINS) + 1           # no element object or callable referenced
     ns["self"] = dl
     code = _COMPILED.get(src)
     if code is None:
         if len(_COMPILED) > 512:
             _COMPILED.clear()
         code = _COMPILED[src] = compile(src, f"<driveline mode {dl.describe_modes(key)}>", "exec")
+    if plain:
+        PLAIN.add(src)
+    return src, bind(dl, src, code, ns)
+
+
+#: generated sources that reference nothing but ``math``, the builtins and ``self``
+PLAIN: set[str] = set()
+
+
+def bind(dl: "Driveline", src: str, code: Any, ns: dict[str, Any] | None = None) -> dict[str, Callable[..., Any]]:
+    """``advance`` / ``sample`` of compiled mode source ``src`` bound to driveline ``dl``
+    (``ns``: the namespace :func:`generate` built; None: a :data:`PLAIN` source's)."""
+    if ns is None:
+        ns = {"math": math, **BUILTINS, "self": dl}
     exec(code, ns)  # noqa: S102 - generated from the checked netlist
     advance = ns["advance"]
-    if jit.enabled() and not any(callable(u) for u in dl._inputs):
+    if jit.enabled() and not dl.__dict__.get("bench_loop") and not any(callable(u) for u in dl._inputs):
         advance = jit.compiled_advance(dl, src) or advance
-    return src, {"advance": advance, "sample": ns["sample"]}
+    return {"advance": advance, "sample": ns["sample"]}

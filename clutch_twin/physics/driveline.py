@@ -151,6 +151,7 @@ class Driveline(ModeMachine):
         if callable(old) != callable(value):
             self._modes.clear()          # generated code reads constants and callables differently
             self._cur = None
+            self.__dict__.pop("_fp", None)
         self._inputs[i] = value
 
     def _input_value(self, i: int, t: float) -> float:

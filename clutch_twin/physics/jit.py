@@ -87,7 +87,20 @@ def cache_dir() -> Path:
     return Path(d) if d else Path.home() / ".cache" / "clutch_twin" / "jit"
 
 
+_SKELETONS: dict[tuple[str, int, int], tuple[str, list[float]] | None] = {}
+
+
 def skeleton(src: str, n: int, nf: int) -> tuple[str, list[float]] | None:
+    """:func:`_skeleton`, remembered per source (a study's runs regenerate the same modes)."""
+    k = (src, n, nf)
+    if k not in _SKELETONS:
+        if len(_SKELETONS) > 512:
+            _SKELETONS.clear()
+        _SKELETONS[k] = _skeleton(src, n, nf)
+    return _SKELETONS[k]
+
+
+def _skeleton(src: str, n: int, nf: int) -> tuple[str, list[float]] | None:
     """The ``advance`` function of a generated mode source (``n`` nodes, ``nf``
     friction elements) as a kernel skeleton and its constants; None when the source
     needs Python objects.  The kernel reads and writes one packed state array
@@ -116,26 +129,31 @@ def skeleton(src: str, n: int, nf: int) -> tuple[str, list[float]] | None:
     return body, consts
 
 
+def load_module(text: str, prefix: str) -> Any:
+    """Import numba module source ``text`` from the kernel cache (one file per text, named
+    ``<prefix>_<hash>.py``; numba's disk cache beside it)."""
+    digest = hashlib.sha1(text.encode()).hexdigest()[:20]
+    d = cache_dir()
+    d.mkdir(parents=True, exist_ok=True)
+    path = d / f"{prefix}_{digest}.py"
+    if not path.exists() or path.read_text() != text:
+        tmp = d / f".{path.name}.{os.getpid()}.tmp"
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    spec = importlib.util.spec_from_file_location(f"clutch_twin_jit_{prefix}_{digest}", path)
+    mod = importlib.util.module_from_spec(spec)
+    assert spec.loader is not None
+    sys.modules[spec.name] = mod          # numba's disk cache re-imports the module by name
+    spec.loader.exec_module(mod)
+    return mod
+
+
 def _load(body: str) -> Any:
     """The compiled kernel of ``body`` (one module file per skeleton, numba's disk cache beside it)."""
     kern = _KERNELS.get(body)
     if kern is not None:
         return kern
-    text = _HEADER + body + "\n"
-    digest = hashlib.sha1(text.encode()).hexdigest()[:20]
-    d = cache_dir()
-    d.mkdir(parents=True, exist_ok=True)
-    path = d / f"mode_{digest}.py"
-    if not path.exists() or path.read_text() != text:
-        tmp = d / f".{path.name}.{os.getpid()}.tmp"
-        tmp.write_text(text)
-        os.replace(tmp, path)
-    spec = importlib.util.spec_from_file_location(f"clutch_twin_jit_{digest}", path)
-    mod = importlib.util.module_from_spec(spec)
-    assert spec.loader is not None
-    sys.modules[spec.name] = mod          # numba's disk cache re-imports the module by name
-    spec.loader.exec_module(mod)
-    kern = mod.advance
+    kern = load_module(_HEADER + body + "\n", "mode").advance
     kern.compile(SIGNATURE)               # now (or from the cache), not at the first step
     _KERNELS[body] = kern
     return kern

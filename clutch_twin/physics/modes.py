@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Any, Callable
 
 import numpy as np
 
@@ -78,6 +78,10 @@ def mode_matrices(J: np.ndarray, rows: list[tuple[str, str, np.ndarray]], node_n
     return P, L
 
 
+#: (network fingerprint, mode key) -> (P, L, constraint rows, generated source)
+_BUILT: dict[tuple[str, tuple[int, ...]], tuple[Any, Any, list[tuple[str, str]], str]] = {}
+
+
 class ModeMachine:
     """Mode bookkeeping and switching of :class:`~.driveline.Driveline` (a mixin)."""
 
@@ -114,12 +118,51 @@ class ModeMachine:
         return rows
 
     def _build_mode(self, key: tuple[int, ...]) -> Mode:
-        from .codegen import generate
+        from .codegen import PLAIN, _COMPILED, bind, generate
+        fp = self._fingerprint()
+        hit = _BUILT.get((fp, key)) if fp is not None else None
+        if hit is not None:
+            P, L, named, src = hit
+            code = _COMPILED.get(src)
+            if code is not None:
+                fns = bind(self, src, code)
+                return Mode(P, L, named, fns["advance"], fns["sample"], src)
         rows = self._constraint_rows(key)
         P, L = mode_matrices(self._J, rows, [nd.name for nd in self.nodes], self.describe_modes(key))
         named = [(k, nm) for k, nm, _ in rows]
         src, fns = generate(self, key, P, L, named)
+        if fp is not None and src in PLAIN:
+            if len(_BUILT) > 512:
+                _BUILT.clear()
+            _BUILT[(fp, key)] = (P, L, named, src)
         return Mode(P, L, named, fns["advance"], fns["sample"], src)
+
+    def _fingerprint(self) -> str | None:
+        """Everything a mode's matrices and generated source depend on, as text (computed
+        once); None when an element constant or an input is not a plain value.  Networks with
+        equal fingerprints (the runs of a study point, repeated runs) share their modes'
+        matrices and sources (:data:`_BUILT`)."""
+        fp = self.__dict__.get("_fp", False)
+        if fp is not False:
+            return fp
+        fp = None
+        parts: list[Any] = [[nd.J for nd in self.nodes], [(k, nm, r.tolist()) for k, nm, r in self._gear_rows],
+                            [(s.a, s.b, s.c, s.d, s.phi_rel0) for s in self.springs],
+                            [(s.at, s.input_index) for s in self.sources],
+                            [(ld.at, ld.tau_nominal, ld.w_nominal) for ld in self.loads]]
+        plain = not any(callable(u) for u in self._inputs)
+        for f in self.frictions:
+            consts = f.consts
+            if not all(type(v) in (int, float, str, bool) for v in consts.values()):
+                plain = False
+                break
+            parts.append((type(f).__module__, type(f).__qualname__, f.name, f.a, f.b, f.rb, f.grounded,
+                          f.input_index, f.fn_is_state, sorted(consts.items()),
+                          [f.expression(x) for x in ("FN", "MU", "TORQUE", "CAPACITY", "DRAG")]))
+        if plain:
+            fp = repr(parts)
+        self._fp = fp
+        return fp
 
     def describe_modes(self, key: tuple[int, ...] | None = None) -> str:
         key = self._mode_key() if key is None else key

@@ -48,7 +48,7 @@ from clutch_twin.programs.profiles import exponential_profile
 from clutch_twin.programs.schema import Condition, Profile, Program, ProgramError, Ramp, Setpoint, Step
 
 __all__ = [
-    "Commands", "Measurements", "ProgramStatus", "ProgramExecutor", "safe_commands",
+    "Commands", "Measurements", "ProgramStatus", "ProgramExecutor", "Watch", "safe_commands",
     "IDLE", "RUNNING", "DONE", "ABORTED",
 ]
 
@@ -125,6 +125,40 @@ class ProgramStatus:
     t: float
 
 
+@dataclass(frozen=True)
+class Watch:
+    """What leaves the executor's state unchanged at the next updates (:meth:`ProgramExecutor.watch`).
+
+    While every update sees ``t < until`` and every test below gives its
+    ``expected`` result, :meth:`ProgramExecutor.update` changes nothing and
+    returns the same commands, so a caller may skip those updates (the compiled
+    period loop does) and must call ``update`` at the first one where a test
+    fails.  Each test is written as ``update`` evaluates it (same expressions):
+
+    * ``step_end``: ``t >= step_end - 1e-9`` ends a ``wait: {time}`` step (inf: none);
+    * ``condition``: ``(quantity, subject, value, above)`` of a ``wait: {until}``
+      step, ``expected`` = it held at the last update; ``since``: when it began
+      to hold (``t - since >= hold - 1e-9`` ends the step; NaN: not holding);
+      ``timeout_at``: ``t >= timeout_at - 1e-9`` (inf: none);
+    * ``max_plate_temperature``: a measured temperature above it aborts (NaN: no limit);
+    * ``slip``: per commanded pack ``(pack, ratio, since)`` with ``lock_threshold``
+      and ``max_slip_time``: ``|slip| > lock_threshold`` must equal ``since`` being
+      set (not NaN), and ``t - since > max_slip_time + 1e-9`` aborts.
+    """
+
+    until: float
+    step_end: float
+    condition: tuple[str, str, float, bool] | None
+    expected: bool
+    since: float
+    hold: float
+    timeout_at: float
+    max_plate_temperature: float
+    slip: tuple[tuple[str, float, float], ...]
+    lock_threshold: float
+    max_slip_time: float
+
+
 @dataclass
 class _Channel:
     """One command channel: ``start`` at ``t0`` going linearly to ``target`` over ``duration``."""
@@ -154,6 +188,10 @@ class _Channel:
             self.start, self.target, self.t0, self.duration = start, setpoint.ramp_to, t, setpoint.duration
         else:
             self.start, self.target, self.t0, self.duration = float(setpoint), float(setpoint), t, 0.0
+
+    def constant_from(self, t: float) -> bool:
+        """True when the value no longer changes from ``t`` on."""
+        return self.duration <= 0.0 or t >= self.t0 + self.duration
 
     def hold(self, value: float) -> None:
         self.start = self.target = value
@@ -211,6 +249,7 @@ class ProgramExecutor:
         self._slip_since: dict[str, float | None] = {k: None for k in self.packs}
         self._status = ProgramStatus(program.name, -1, "", IDLE, "", 0.0)
         self._changed = False
+        self._last_t = math.nan
 
     # ------------------------------------------------------------------ public
 
@@ -253,6 +292,7 @@ class ProgramExecutor:
         if self._state != RUNNING:
             return self._commands.copy()
         t = m.t
+        self._last_t = t
         reason = self._check_limits(m)
         if reason is not None:
             self.abort(reason, t)
@@ -261,6 +301,83 @@ class ProgramExecutor:
         if self._state == RUNNING:
             self._commands = self._evaluate(t)
         return self._commands.copy()
+
+    def watch(self) -> Watch | None:
+        """The tests under which the next updates change nothing (see :class:`Watch`), or None
+        when the next update may change something whatever it measures (not running, a
+        command still ramping, a step without a wait, a released pack's slip timer set)."""
+        if self._state != RUNNING:
+            return None
+        t = self._last_t
+        if not t >= self._step_t0:
+            return None
+        channels = [*self._valve.values(), *self._actuator.values(), self._motor, self._brake]
+        if self._load is not None:
+            channels.append(self._load)
+        if not all(ch.constant_from(t) for ch in channels):
+            return None
+        step = self.program.steps[self._index]
+        wait = step.wait
+        if wait is None:
+            return None
+        inf, nan = math.inf, math.nan
+        t0 = self._step_t0
+        step_end, cond, expected, since, hold, timeout_at = inf, None, False, nan, 0.0, inf
+        if wait.time is not None:
+            step_end = t0 + wait.time
+        else:
+            c = wait.until
+            assert c is not None
+            cond = (c.quantity, c.subject, c.value, c.above)
+            expected = self._cond_since is not None
+            since = self._cond_since if expected else nan
+            hold = c.hold
+            if wait.timeout is not None:
+                timeout_at = t0 + wait.timeout
+        lim = self.program.limits
+        slip = []
+        if lim.max_slip_time is not None:
+            cmds = self._commands
+            for k in self.packs:
+                since_k = self._slip_since[k]
+                if cmds.valve[k] > 0.0 or cmds.actuator.get(k, 0.0) > 0.0:
+                    slip.append((k, self.ratios[k], nan if since_k is None else since_k))
+                elif since_k is not None:
+                    return None
+        until = min(step_end, timeout_at)
+        return Watch(until, step_end, cond, expected, since, hold, timeout_at,
+                     nan if lim.max_plate_temperature is None else lim.max_plate_temperature,
+                     tuple(slip), lim.lock_threshold,
+                     nan if lim.max_slip_time is None else lim.max_slip_time)
+
+    def quiet(self, w: Watch, m: Measurements) -> bool:
+        """True when :meth:`update` with ``m`` would change nothing under watch ``w`` (the
+        tests of :class:`Watch` in Python, for checking a compiled copy of them)."""
+        t = m.t
+        if t >= w.step_end - _EPS or t >= w.timeout_at - _EPS:
+            return False
+        if w.condition is not None:
+            q, subject, value, above = w.condition
+            if q == "slip":
+                x = abs(m.speed_input - self.ratios[subject] * m.speed_output)
+            elif q == "speed":
+                x = abs(m.speed_input if subject == "input" else m.speed_output)
+            elif q == "pressure":
+                x = m.pressure.get(subject, math.nan)
+            else:
+                x = m.temperature.get(subject, math.nan)
+            holds = x > value if above else x < value
+            if holds != w.expected or (holds and t - w.since >= w.hold - _EPS):
+                return False
+        if w.max_plate_temperature == w.max_plate_temperature:
+            for temp in m.temperature.values():
+                if temp > w.max_plate_temperature:
+                    return False
+        for k, ratio, since in w.slip:
+            slipping = abs(m.speed_input - ratio * m.speed_output) > w.lock_threshold
+            if slipping != (since == since) or (slipping and t - since > w.max_slip_time + _EPS):
+                return False
+        return True
 
     def abort(self, reason: str, t: float) -> None:
         """Abort (e.g. on estop) at ``t`` [s]: commands go to the safe state.
