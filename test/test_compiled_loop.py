@@ -118,3 +118,17 @@ def test_why_not_names_what_the_compiled_loop_does_not_cover(monkeypatch, jit_ca
     assert "actuators" in compiled.why_not(BenchDevices(load_bench_config(CONFIG / "dry_clutch_rig.yaml")))
     assert "plate stack" in compiled.why_not(BenchDevices(load_bench_config(CONFIG / "separation_bench.yaml")))
     assert "temperature-dependent" in compiled.why_not(BenchDevices(load_bench_config(CONFIG / "single_clutch.yaml")))
+
+
+def test_a_study_point_uses_the_compiled_loop_by_default_with_the_same_result(monkeypatch, jit_cache):
+    from clutch_twin.study.task import RunSpec, run_point
+    monkeypatch.setenv("CLUTCH_TWIN_JIT_CACHE", str(jit_cache))
+    spec = RunSpec(str(CONFIG / "hmcvt.yaml"), str(CONFIG / "programs" / "engage.yaml"))
+    point = ["solenoid_valve.k1.line_pressure=3.5e6"]
+    monkeypatch.setenv("CLUTCH_TWIN_JIT", "0")
+    plain = run_point(spec, 0, point)
+    monkeypatch.delenv("CLUTCH_TWIN_JIT")
+    before = compiled.STATS["periods"]
+    fast = run_point(spec, 0, point)
+    assert compiled.STATS["periods"] - before > 0.98 * plain["duration"] / 1e-3
+    assert plain["status"] == "done" and fast == plain

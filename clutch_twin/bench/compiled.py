@@ -61,10 +61,12 @@ STATS = {"periods": 0, "chunks": 0}
 _Q = {"slip": 0, "speed": 1, "pressure": 2, "temperature": 3}
 
 
-def why_not(dev: "BenchDevices", drive: "DriveTraces | None" = None) -> str | None:
-    """Why the compiled loop cannot run bench ``dev`` (None: it can)."""
-    if not jit.enabled():
-        return "CLUTCH_TWIN_JIT is not 1 (or numba is missing)"
+def why_not(dev: "BenchDevices", drive: "DriveTraces | None" = None, study: bool = False) -> str | None:
+    """Why the compiled loop cannot run bench ``dev`` (None: it can); ``study``: a point of
+    a sweep or fit (:func:`~clutch_twin.physics.jit.loop_enabled`)."""
+    if not jit.loop_enabled(study):
+        return ("CLUTCH_TWIN_JIT is 0, or numba is missing" if study else
+                "CLUTCH_TWIN_JIT is not 1 (or numba is missing)")
     from ..physics import device_state as ds
     if drive is not None and not drive.empty or not dev.drive.empty:
         return "the plant is driven by traces (--drive-from)"

@@ -82,11 +82,15 @@ def _initial_commands(cfg: BenchConfig) -> Commands:
 def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, storage: str = "mcap",
                 seed: int = 0, force: bool = False, max_duration: float = 3600.0,
                 devices: BenchDevices | None = None, drive: DriveTraces | None = None,
-                progress_bar: bool = False) -> RunResult:
+                progress_bar: bool = False, study: bool = False) -> RunResult:
     """Run ``program`` on the in-process bench; write a bag to ``out`` (None: no bag).
 
     ``progress_bar``: show simulated seconds on a terminal once the run has
     taken 2 s of wall time (:func:`clutch_twin.progress.progress`).
+    ``study``: a point of a sweep or fit: the compiled period loop
+    (:mod:`.compiled`) runs unless ``CLUTCH_TWIN_JIT=0`` (a single run uses it with
+    ``CLUTCH_TWIN_JIT=1``, :func:`clutch_twin.physics.jit.loop_enabled`); the results
+    are the same either way.
 
     The bag is written into a temporary directory and moved to ``out`` only
     when complete; an existing ``out`` is kept unless ``force``.
@@ -126,7 +130,7 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
     powers: dict[str, float] = {k: 0.0 for k in packs}
     max_temp: dict[str, float] = dict(dev.truth.temperature)
     pack_cols = [(k, dev.truth.names.index(k), efforts[k]) for k in packs]
-    fast = _fast_loop(dev, drive, every, ctl_every)
+    fast = _fast_loop(dev, drive, every, ctl_every, study)
     fast_wait = 0                   # periods to run in Python before trying the kernel again
     fast_miss = 0
     block_open = False              # blocks recorded since the last window check (end_block due)
@@ -259,10 +263,14 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
 CHUNK = 2000
 
 
-def _fast_loop(dev: BenchDevices, drive: DriveTraces | None, every: dict[str, int], ctl_every: int) -> Any:
+def _fast_loop(dev: BenchDevices, drive: DriveTraces | None, every: dict[str, int], ctl_every: int,
+               study: bool) -> Any:
     """The compiled period loop for ``dev`` (:mod:`.compiled`), or None where it does not apply."""
+    from ..physics import jit
+    if not jit.loop_enabled(study):
+        return None
     from .compiled import BenchKernel, why_not
-    if why_not(dev, drive) is not None:
+    if why_not(dev, drive, study) is not None:
         return None
     return BenchKernel(dev, every, ctl_every)
 

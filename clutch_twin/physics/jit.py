@@ -19,8 +19,12 @@ The arithmetic is the generated Python's, operation for operation (IEEE float64,
 no fast-math), so results are identical to the pure-Python path
 (test/test_jit_driveline.py compares whole runs bit for bit).  A mode whose
 source calls Python objects (a callable input, a table-valued constant) keeps the
-pure-Python stepper.  Unset or ``0`` (the default): pure Python, numba never
-imported.
+pure-Python stepper.  The same skeletons, as numba ``cfunc`` pointers, are the
+driveline part of the in-process bench's compiled period loop
+(:mod:`clutch_twin.bench.compiled`), which runs with ``CLUTCH_TWIN_JIT=1`` and, when
+the variable is unset, in the points of a study (:func:`loop_enabled`); where it runs,
+the periods it leaves to Python use the pure-Python steppers.  ``0``: pure Python,
+numba never imported.
 """
 from __future__ import annotations
 
@@ -64,7 +68,9 @@ ALL = ("1", "numba", "true", "yes", "all")
 def setting() -> str:
     """``CLUTCH_TWIN_JIT``, the one switch of the compiled kernels: ``off`` (``0``: pure
     Python and numpy, numba never imported), ``auto`` (unset: the kernels that pay for their
-    compile, the plate stack's step), ``all`` (``1``: the driveline modes' steppers too)."""
+    compile: the plate stack's step, and the compiled period loop in the points of a study),
+    ``all`` (``1``: the compiled period loop in every run, and the driveline modes' steppers
+    where it does not apply)."""
     value = os.environ.get("CLUTCH_TWIN_JIT", "").strip().lower()
     if value in OFF:
         return "off"
@@ -74,6 +80,20 @@ def setting() -> str:
 def enabled() -> bool:
     """True when ``CLUTCH_TWIN_JIT`` asks for the driveline's kernels and numba imports."""
     if setting() != "all":
+        return False
+    try:
+        import numba  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def loop_enabled(study: bool = False) -> bool:
+    """True when the in-process bench's compiled period loop (:mod:`clutch_twin.bench.compiled`)
+    may run: ``CLUTCH_TWIN_JIT=1``, or unset for the points of a study (sweep, fit: their
+    runs share the kernels, so the one-off compile pays) -- and numba imports."""
+    s = setting()
+    if s == "off" or (s == "auto" and not study):
         return False
     try:
         import numba  # noqa: F401

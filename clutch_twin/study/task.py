@@ -81,7 +81,8 @@ def run_point(spec: RunSpec, index: int, overrides: Sequence[str], bag: str | No
     try:
         from ..bench.runner import run_program
         cfg, prog, drive = prepare(spec, overrides)
-        res = run_program(cfg, prog, bag, seed=spec.seed, max_duration=spec.max_duration, drive=drive)
+        res = run_program(cfg, prog, bag, seed=spec.seed, max_duration=spec.max_duration, drive=drive,
+                          study=True)
         out = res.as_dict()
         out["index"] = index
         return out
@@ -106,7 +107,8 @@ def compare_point(spec: RunSpec, index: int, overrides: Sequence[str], cmp: Comp
         tmp = Path(tempfile.mkdtemp(prefix="clutch_twin_fit_"))
         try:
             bag = tmp / "twin"
-            res = run_program(cfg, prog, bag, seed=spec.seed, max_duration=spec.max_duration, drive=drive)
+            res = run_program(cfg, prog, bag, seed=spec.seed, max_duration=spec.max_duration, drive=drive,
+                              study=True)
             result = compare_bags(cmp.measured, bag, cspec, align=cmp.align, topics=cmp.topics)
             if keep is not None:
                 shutil.move(str(bag), keep)
