@@ -121,6 +121,10 @@ class Truth:
     inertias: int = 0                 # the first ``inertias`` joints are inertias
 
 
+#: compiled truth functions by source (the runs of one network share them)
+_TRUTH_CODE: dict[str, Any] = {}
+
+
 class Drivetrain:
     """The bench's mechanical plant: the network's driveline and its friction elements."""
 
@@ -391,7 +395,12 @@ class Drivetrain:
             eff.append(f"-taus[{idx}]")
         lines.append(f"    return [{', '.join(pos)}], [{', '.join(vel)}], [{', '.join(eff)}]")
         src = "\n".join(lines)
-        exec(compile(src, "<drivetrain truth>", "exec"), ns)  # noqa: S102 - from the checked network
+        code = _TRUTH_CODE.get(src)
+        if code is None:
+            if len(_TRUTH_CODE) > 256:
+                _TRUTH_CODE.clear()
+            code = _TRUTH_CODE[src] = compile(src, "<drivetrain truth>", "exec")
+        exec(code, ns)  # noqa: S102 - from the checked network
         self._truth_source = src
         return ns["truth"]
 

@@ -40,7 +40,17 @@ def compile_expr(expr: str, symbols: Sequence[str], constants: Mapping[str, Any]
     """``expr`` as a function of ``symbols`` (positional), constants bound (the slow path)."""
     ns = dict(BUILTINS)
     ns.update(constants)
-    return eval(f"lambda {', '.join(symbols)}: ({expr})", ns)  # noqa: S307 - our own model text
+    text = f"lambda {', '.join(symbols)}: ({expr})"
+    code = _CODE.get(text)
+    if code is None:
+        if len(_CODE) > 1024:
+            _CODE.clear()
+        code = _CODE[text] = compile(text, "<expr>", "eval")
+    return eval(code, ns)  # noqa: S307 - our own model text
+
+
+#: compiled lambda texts of :func:`compile_expr`
+_CODE: dict[str, Any] = {}
 
 
 def inline(expr: str, symbols: Mapping[str, str], constants: Mapping[str, Any], prefix: str,

@@ -12,6 +12,7 @@ Cross-field rules live in the dataclass's ``check()`` method, which raises
 from __future__ import annotations
 
 import dataclasses
+import math
 from typing import Any, Sequence
 
 
@@ -44,38 +45,50 @@ def param(default: Any, unit: str, doc: str, *, min: float | None = None,
     return dataclasses.field(default=default, metadata=meta)
 
 
+#: per dataclass: (name, choices, min, max, min_exclusive, unit suffix) of every parameter
+_PLANS: dict[type, list[tuple[str, Any, Any, Any, bool, str]]] = {}
+
+
+def _plan(cls: type) -> list[tuple[str, Any, Any, Any, bool, str]]:
+    plan = _PLANS.get(cls)
+    if plan is None:
+        plan = []
+        for f in dataclasses.fields(cls):
+            meta = f.metadata
+            if not meta:
+                continue
+            unit = meta.get("unit", "")
+            plan.append((f.name, meta.get("choices"), meta.get("min"), meta.get("max"),
+                         bool(meta.get("min_exclusive")), f" {unit}" if unit and unit != "-" else ""))
+        _PLANS[cls] = plan
+    return plan
+
+
 def check_bounds(obj: Any) -> None:
     """Check every field of dataclass ``obj`` against its declared bounds.
 
     Raises :class:`ParamError` for the first violation, then runs ``obj.check()``
     if the dataclass defines one.
     """
-    for f in dataclasses.fields(obj):
-        meta = f.metadata
-        if not meta:
-            continue
-        value = getattr(obj, f.name)
-        choices = meta.get("choices")
+    for name, choices, lo, hi, exclusive, suffix in _plan(type(obj)):
+        value = getattr(obj, name)
         if choices is not None:
             if value not in choices:
-                raise ParamError(f.name, f"must be one of {', '.join(choices)}, got {value!r}")
+                raise ParamError(name, f"must be one of {', '.join(choices)}, got {value!r}")
             continue
-        values = value if isinstance(value, (list, tuple)) else [value]
+        values = value if isinstance(value, (list, tuple)) else (value,)
         for v in values:
             if not isinstance(v, (int, float)) or isinstance(v, bool):
                 continue
-            if v != v or v in (float("inf"), float("-inf")):
-                raise ParamError(f.name, f"must be finite, got {v!r}")
-            lo, hi = meta.get("min"), meta.get("max")
-            unit = meta.get("unit", "")
-            suffix = f" {unit}" if unit and unit != "-" else ""
+            if isinstance(v, float) and not math.isfinite(v):
+                raise ParamError(name, f"must be finite, got {v!r}")
             if lo is not None:
-                if meta.get("min_exclusive") and not v > lo:
-                    raise ParamError(f.name, f"must be > {lo:g}{suffix}, got {v:g}")
-                if not meta.get("min_exclusive") and not v >= lo:
-                    raise ParamError(f.name, f"must be >= {lo:g}{suffix}, got {v:g}")
+                if exclusive and not v > lo:
+                    raise ParamError(name, f"must be > {lo:g}{suffix}, got {v:g}")
+                if not exclusive and not v >= lo:
+                    raise ParamError(name, f"must be >= {lo:g}{suffix}, got {v:g}")
             if hi is not None and not v <= hi:
-                raise ParamError(f.name, f"must be <= {hi:g}{suffix}, got {v:g}")
+                raise ParamError(name, f"must be <= {hi:g}{suffix}, got {v:g}")
     check = getattr(obj, "check", None)
     if callable(check):
         check()
