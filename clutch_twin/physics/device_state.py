@@ -238,8 +238,8 @@ def valve_params(v: ClutchHydraulics, dt: float) -> np.ndarray:
 
 def valve_pack(v: ClutchHydraulics, s: np.ndarray) -> None:
     """Write ``v``'s mutable state into ``s`` (``VALVE_N``)."""
-    s[:] = (v.pressure, v.valve_pressure, v.command, float(v.estopped), v.flow, v.leak_flow,
-            v._dt, v._ev, v._ed, v._wv_oil, v._wv_fill, v._wd_oil, v._wd_fill)
+    s[:] = [v.pressure, v.valve_pressure, v.command, float(v.estopped), v.flow, v.leak_flow,
+            v._dt, v._ev, v._ed, v._wv_oil, v._wv_fill, v._wd_oil, v._wd_fill]
 
 
 def valve_unpack(v: ClutchHydraulics, s: np.ndarray) -> None:
@@ -262,8 +262,8 @@ def motor_params(m: DriveMotor, dt: float) -> np.ndarray:
 
 def motor_pack(m: DriveMotor, s: np.ndarray) -> None:
     """Write ``m``'s mutable state into ``s`` (``MOTOR_N``)."""
-    s[:] = (m._dt, m._alpha, m._integral, m._ref, m.torque, m.power,
-            LIMIT_CODES.index(m.limit), m.speed_setpoint, float(m.estopped))
+    s[:] = [m._dt, m._alpha, m._integral, m._ref, m.torque, m.power,
+            LIMIT_CODES.index(m.limit), m.speed_setpoint, float(m.estopped)]
 
 
 def motor_unpack(m: DriveMotor, s: np.ndarray) -> None:
@@ -285,9 +285,9 @@ def brake_params(b: PowderBrake, dt: float) -> np.ndarray:
 
 def brake_pack(b: PowderBrake, s: np.ndarray) -> None:
     """Write ``b``'s mutable state into ``s`` (``BRAKE_N``)."""
-    s[:] = (b._dt, b._alpha, b._play, b.torque, b.target_torque, b.current, float(b.saturated),
+    s[:] = [b._dt, b._alpha, b._play, b.torque, b.target_torque, b.current, float(b.saturated),
             b.slip_power, float(b.slip_power_exceeded), b.max_slip_power_seen,
-            b.overpower_time, b.overpower_events, float(b.estopped))
+            b.overpower_time, b.overpower_events, float(b.estopped)]
 
 
 def brake_unpack(b: PowderBrake, s: np.ndarray) -> None:
@@ -312,8 +312,8 @@ def thermal_params(t: PlateThermal, dt: float) -> np.ndarray:
 
 def thermal_pack(t: PlateThermal, s: np.ndarray) -> None:
     """Write ``t``'s mutable state into ``s`` (``THERMAL_N``)."""
-    s[:] = (t.steel_temperature, t.friction_temperature, t.oil_temperature, t.heat_in,
-            t.heat_to_oil, t.heat_flux, t._dt, *t._m)
+    s[:] = [t.steel_temperature, t.friction_temperature, t.oil_temperature, t.heat_in,
+            t.heat_to_oil, t.heat_flux, t._dt, *t._m]
 
 
 def thermal_unpack(t: PlateThermal, s: np.ndarray) -> None:
@@ -336,8 +336,8 @@ def sensor_pack(x: Sensor, s: np.ndarray) -> None:
     """Write ``x``'s mutable state into ``s`` (``SENSOR_N``; ``x.value`` must not be None)."""
     if x.value is None:
         raise ValueError(f"sensor {x.name}: no value yet (update it once in Python first)")
-    s[:] = (x.value, x._dt, x._alpha, x._acc, x._acc_t, float(x.saturated), x.saturation_count,
-            x.reading_count, x._next)
+    s[:] = [x.value, x._dt, x._alpha, x._acc, x._acc_t, float(x.saturated), x.saturation_count,
+            x.reading_count, x._next]
 
 
 def sensor_unpack(x: Sensor, s: np.ndarray) -> None:
