@@ -286,7 +286,7 @@ class BenchKernel:
                            int(L.has_brake), L.motor_node, L.brake_node, L.inertias, L.joints,
                            ds.V_PRESSURE, L.release[0] if (L.held and L.release) else -1,
                            L.shaft_cols[0], L.shaft_cols[1]]
-                          + [L.thermal.index(k) for k in L.packs], dtype=np.int64)
+                          + [L.thermal.index(k) for k in L.packs] + [ds.S_READ_COUNT], dtype=np.int64)
         pp = plant.params
         bp = dev.brake.params
         self.F = np.zeros(13)

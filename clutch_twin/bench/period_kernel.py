@@ -7,7 +7,7 @@ shape as the integer layout ``I``.  Integer layout ``I``: 0 nodes, 1 elements,
 2 inputs, 3 valve packs, 4 substeps, 5 controller every, 6 fast sensors every,
 7 IR every, 8 brake bound, 9 motor node, 10 brake node, 11 inertias, 12 joints,
 13 valve pressure slot, 14 hold release clamp (-1), 15/16 the shafts' truth
-columns, 17.. each valve pack's thermal index.  Floats ``F``: 0 h, 1 period,
+columns, 17.. each valve pack's thermal index, then the sensors' read-count slot.  Floats ``F``: 0 h, 1 period,
 2 driveline t0, 3 step count k, 4 t, 5 motor torque, 6 brake torque, 7 holding
 (1/0), 8 over-power time, 9 its trip time, 10 brake slip-power rating,
 11 interlock temperature, 12 interlock speed.  Watch ``WQ``: see
@@ -33,6 +33,7 @@ def chunk(advance, outputs, nmax, n0, I, F, S, VS, VP, MS, MP, BS, BP, TS, TP, T
     ctl_every = I[5]; fast_every = I[6]; ir_every = I[7]; has_brake = I[8] != 0
     motor_node = I[9]; brake_node = I[10]; inertias = I[11]; nj = I[12]; vp = I[13]
     release = I[14]
+    read_count = I[17 + nv]
     h = F[0]; period = F[1]; T0 = F[2]
     ns = SS.shape[0]
     base_u = 2 * n_nodes + nf
@@ -154,14 +155,20 @@ def chunk(advance, outputs, nmax, n0, I, F, S, VS, VP, MS, MP, BS, BP, TS, TP, T
             F[8] = F[8] + period if exceeded else 0.0
             if hot or F[8] > F[9]:
                 stop = 4
+        if stop == 0:
+            # -- reads (BenchDevices.read_fast / read_temperatures); a reading Python refuses
+            # (NaN on a quantized channel: the count stays) goes to Python
+            for j in range(ns):
+                if (fast if j < 4 + nv else ir):
+                    count = SS[j, read_count]
+                    x = sensor_read(SS[j], SP[j], NZ[j, :NZLEN[j]])
+                    if x != x and SS[j, read_count] == count:
+                        stop = 3
+                    R[j] = x
         if stop != 0:
             S[:] = SB; VS[:] = VSB; MS[:] = MSB; BS[:] = BSB; TS[:] = TSB; TT[:] = TTB
             SS[:] = SSB; R[:] = RB; F[:] = FB; WP[:] = WPB; FP[:] = FPB; NFN[:] = NFB
             return i, stop
-        # -- reads (BenchDevices.read_fast / read_temperatures)
-        for j in range(ns):
-            if (fast if j < 4 + nv else ir):
-                R[j] = sensor_read(SS[j], SP[j], NZ[j, :NZLEN[j]])
         # -- what the runner records and sums up
         OT[i] = F[4]
         for j in range(nj):
