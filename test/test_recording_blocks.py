@@ -143,6 +143,14 @@ def record(bag: Path, storage: str, s: Samples, plan: list[tuple[int, int, str]]
     block's events, end_block, then the blocks) or ``"blocks_first"`` (the events
     at the stamp before the block, end_block, the blocks, then the block's events)."""
     rec = new_recording(bag, storage)
+    record_into(rec, s, plan)
+    rec.flush()
+    rec.writer.close()
+    return bag
+
+
+def record_into(rec, s: Samples, plan: list[tuple[int, int, str]] | None) -> None:
+    """The calls of :func:`record` on ``rec`` (a BenchRecording or a stand-in with its methods)."""
     last: dict[str, float] = {}
     if plan is None:
         for n in range(N):
@@ -165,9 +173,6 @@ def record(bag: Path, storage: str, s: Samples, plan: list[tuple[int, int, str]]
                 blocks(rec, s, a, b)
                 for n in range(a, b - 1):
                     events(rec, s, n, last)
-    rec.flush()
-    rec.writer.close()
-    return bag
 
 
 def random_plan(seed: int, max_block: int) -> list[tuple[int, int, str]]:
