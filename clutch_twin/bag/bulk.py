@@ -21,11 +21,16 @@ class FixedLayout:
     """Byte template of one message type with ``n_values`` float64 fields.
 
     ``encode_one(stamp_ns, values) -> bytes`` is the scalar encoder; the
-    layout is derived by encoding two probe messages.
+    layout is derived by encoding two probe messages.  ``stamped``: the message
+    has a header stamp (False: e.g. std_msgs/Float64); ``flush_denormals``: the
+    scalar encoder writes denormal values as 0.0 (those of messages.py with a
+    header do, encode_float64 does not).
     """
 
-    def __init__(self, encode_one: Callable[[int, Sequence[float]], bytes], n_values: int) -> None:
+    def __init__(self, encode_one: Callable[[int, Sequence[float]], bytes], n_values: int,
+                 stamped: bool = True, flush_denormals: bool = True) -> None:
         self.n_values = n_values
+        self.flush_denormals = flush_denormals
         probe_a = [1.0e-300 * (i + 1) for i in range(n_values)]
         probe_b = [-3.5e300 / (i + 2) for i in range(n_values)]
         stamp_a, stamp_b = 1 * _NS + 2, 3 * _NS + 4
@@ -42,6 +47,18 @@ class FixedLayout:
             if off < 0 or b[off:off + 8] != np.array([probe_b[i]], dtype="<f8").tobytes():
                 raise ValueError(f"cannot locate value {i} in the message layout")
             self.value_offsets.append(off)
+        # runs of values at consecutive offsets (a JointState's arrays): copied at once
+        self._runs: list[tuple[int, int, int]] = []          # (first value, count, offset)
+        for i, off in enumerate(self.value_offsets):
+            if self._runs and self._runs[-1][2] + 8 * self._runs[-1][1] == off \
+                    and self._runs[-1][0] + self._runs[-1][1] == i:
+                first, count, start = self._runs[-1]
+                self._runs[-1] = (first, count + 1, start)
+            else:
+                self._runs.append((i, 1, off))
+        if not stamped:
+            self.stamp_offset = -1
+            return
         sec = np.array([1], dtype="<i4").tobytes() + np.array([2], dtype="<u4").tobytes()
         self.stamp_offset = a.find(sec)
         if self.stamp_offset < 0:
@@ -53,13 +70,15 @@ class FixedLayout:
         n = stamps.shape[0]
         out = np.empty((n, self.size), dtype=np.uint8)
         out[:] = self.template
-        sec, nsec = np.divmod(stamps, _NS)
         so = self.stamp_offset
-        out[:, so:so + 4] = sec.astype("<i4").view(np.uint8).reshape(n, 4)
-        out[:, so + 4:so + 8] = nsec.astype("<u4").view(np.uint8).reshape(n, 4)
+        if so >= 0:
+            sec, nsec = np.divmod(stamps, _NS)
+            out[:, so:so + 4] = sec.astype("<i4").view(np.uint8).reshape(n, 4)
+            out[:, so + 4:so + 8] = nsec.astype("<u4").view(np.uint8).reshape(n, 4)
         vals = np.array(values, dtype="<f8").reshape(n, self.n_values)
-        vals[(vals != 0.0) & (np.abs(vals) < _TINY)] = 0.0   # denormals, as the scalar encoders
-        raw = vals.view(np.uint8).reshape(n, self.n_values, 8)
-        for i, off in enumerate(self.value_offsets):
-            out[:, off:off + 8] = raw[:, i, :]
+        if self.flush_denormals:
+            vals[(vals != 0.0) & (np.abs(vals) < _TINY)] = 0.0   # denormals, as the scalar encoders
+        raw = vals.view(np.uint8).reshape(n, 8 * self.n_values)
+        for first, count, off in self._runs:
+            out[:, off:off + 8 * count] = raw[:, 8 * first:8 * (first + count)]
         return out

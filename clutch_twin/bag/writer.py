@@ -65,6 +65,25 @@ def default_typestore() -> Any:
     return get_typestore(Stores.ROS2_JAZZY)
 
 
+_SCHEMAS: dict[tuple[int, str], tuple[Any, str, str]] = {}
+
+
+def _schema(typestore: Any, msgtype: str) -> tuple[str, str] | None:
+    """(message definition, RIHS01 hash) of ``msgtype`` in ``typestore``; None if unknown
+    (cached per typestore, which the cache keeps alive)."""
+    hit = _SCHEMAS.get((id(typestore), msgtype))
+    if hit is not None and hit[0] is typestore:
+        return hit[1], hit[2]
+    if msgtype not in typestore.fielddefs:
+        return None
+    msgdef, _ = typestore.generate_msgdef(msgtype, ros_version=2)
+    rihs01 = typestore.hash_rihs01(msgtype)
+    if len(_SCHEMAS) > 1024:
+        _SCHEMAS.clear()
+    _SCHEMAS[(id(typestore), msgtype)] = (typestore, msgdef, rihs01)
+    return msgdef, rihs01
+
+
 def qos_profile(reliability: str = "reliable", depth: int = QOS_DEPTH,
                 durability: str = "volatile") -> dict[str, Any]:
     """An offered QoS profile as ``ros2 bag record`` (metadata v9) records it."""
@@ -102,6 +121,30 @@ def _qos_yaml(profile: dict[str, Any]) -> str:
     text = _QOS_YAML.get(key)
     if text is None:
         text = _QOS_YAML[key] = _dump_yaml([profile]).strip()
+    return text
+
+
+_TOPIC_YAML: dict[tuple[str, str, str, str], str] = {}
+
+
+def _topic_entry_yaml(name: str, msgtype: str, profile: dict[str, Any], rihs01: str) -> str:
+    """The ``topics_with_message_count`` item of one topic dumped, up to the text of its
+    count (cached: the same topics recur in every bag of a process)."""
+    key = (name, msgtype, repr(profile), rihs01)
+    text = _TOPIC_YAML.get(key)
+    if text is None:
+        entry = [{"topic_metadata": {"name": name, "type": msgtype, "serialization_format": "cdr",
+                                     "offered_qos_profiles": [profile],
+                                     "type_description_hash": rihs01},
+                  "message_count": 0}]
+        dumped = _dump_yaml(entry)
+        tail = "  message_count: 0\n"
+        if not dumped.endswith(tail):
+            raise AssertionError(f"unexpected YAML of a topic entry: {dumped!r}")
+        text = dumped[:-len("0\n")]
+        if len(_TOPIC_YAML) > 4096:
+            _TOPIC_YAML.clear()
+        _TOPIC_YAML[key] = text
     return text
 
 
@@ -258,11 +301,11 @@ class BagWriter:
             raise BagError(f"{self.path}: topic {name!r} is added twice")
         profile = qos_profile(qos, durability=durability)
         if msgtype not in self._schemas:
-            if msgtype not in self._typestore.fielddefs:
+            schema = _schema(self._typestore, msgtype)
+            if schema is None:
                 raise BagError(f"{self.path}: message type {msgtype!r} of topic {name!r} is "
                                "unknown to the typestore")
-            msgdef, _ = self._typestore.generate_msgdef(msgtype, ros_version=2)
-            rihs01 = self._typestore.hash_rihs01(msgtype)
+            msgdef, rihs01 = schema
             sid = len(self._schemas) + 1
             self._storage.add_schema(sid, msgtype, msgdef, rihs01)
             self._schemas[msgtype] = sid
@@ -352,8 +395,7 @@ class BagWriter:
             return
         try:
             stats = self._storage.stats()
-            info = self._metadata(stats)
-            body = _dump_yaml(info)
+            body = self._metadata_yaml(stats)
             self._storage.close(body.strip())
             self._closed = True
             self._write = self._closed_write
@@ -404,6 +446,22 @@ class BagWriter:
                 self._storage.abort()
             finally:
                 shutil.rmtree(self.partial_path, ignore_errors=True)
+
+    def _metadata_yaml(self, stats: _Stats) -> str:
+        """``_dump_yaml(self._metadata(stats))``, from cached pieces: a block mapping is dumped
+        key by key, and an (indentless) block sequence item by item, the same text
+        (test_bag_writer and test_bag_fast_path compare it with the whole dump)."""
+        info = self._metadata(stats)
+        keys = list(info)
+        i = keys.index("topics_with_message_count")
+        head = _dump_yaml({k: info[k] for k in keys[:i]})
+        tail = _dump_yaml({k: info[k] for k in keys[i + 1:]})
+        counts = stats.counts
+        items = [f"{_topic_entry_yaml(h.topic, h.msgtype, self._qos[h.topic], self._rihs[h.msgtype])}"
+                 f"{counts.get(h.id, 0)}\n" for h in self._topics.values()]
+        if not items:
+            return _dump_yaml(info)
+        return "".join([head, "topics_with_message_count:\n", *items, tail])
 
     def _metadata(self, stats: _Stats) -> dict[str, Any]:
         total = sum(stats.counts.values())

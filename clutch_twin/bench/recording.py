@@ -1,9 +1,10 @@
 """Writing the bench's topics (DESIGN §3) into a bag.
 
-The periodic topics (truth, sensors) have a fixed message layout, so their
-values are buffered per topic and serialized in blocks with
-:class:`~clutch_twin.bag.bulk.FixedLayout` (byte-identical to the scalar
-encoders); event topics (commands, e-stop, status) are encoded one by one.
+The periodic topics (truth, sensors) and the commands (std_msgs/Float64) have
+a fixed message layout, so their values are buffered per topic and serialized
+in blocks with :class:`~clutch_twin.bag.bulk.FixedLayout` (byte-identical to
+the scalar encoders); the other event topics (e-stop, status, temperature
+fields) are encoded one by one.
 Everything buffered is written at least every ``window`` device periods and
 on :meth:`BenchRecording.flush`.  The log time written into the bag equals the
 header stamp (simulated time in-process).
@@ -114,6 +115,9 @@ class BenchRecording:
             self._buf[f"sensors/clamp_load/{k}"] = _Buffered(FixedLayout(
                 lambda t, v, k=k: encode_wrench_stamped(t, (0.0, 0.0, v[0]), frame_id=k), 1))
         self._clamp_bufs = [(self._buf[f"sensors/clamp_load/{k}"], k) for k in self.actuated]
+        self._float64 = FixedLayout(lambda t, v: encode_float64(v[0]), 1, stamped=False,
+                                    flush_denormals=False)
+        self._commands: dict[str, tuple[list[int], list[float]]] = {}
         self._queue = LogTimeQueue(writer)
         self._namespace = namespace
         self.packs = list(packs)
@@ -276,7 +280,16 @@ class BenchRecording:
         self.count += 1
 
     def command(self, rel: str, stamp_ns: int, value: float) -> None:
-        self._event(stamp_ns, rel, encode_float64(value))
+        """One std_msgs/Float64 command of topic ``rel`` (buffered like a periodic topic)."""
+        try:
+            stamps, values = self._commands[rel]
+        except KeyError:
+            if rel not in self.handles:
+                raise BagError(f"{self.writer.path}: {rel!r} is not a topic of this recording") from None
+            b = self._buf[rel] = _Buffered(self._float64)
+            stamps, values = self._commands[rel] = (b.stamps, b.values)
+        stamps.append(stamp_ns)
+        values.append(value)
 
     def estop(self, stamp_ns: int, value: bool) -> None:
         self._event(stamp_ns, "estop", encode_bool(value))

@@ -31,6 +31,7 @@ MCAP_COMPRESSIONS: tuple[str, ...] = ("none", "lz4", "zstd")
 _MAGIC = b"\x89MCAP0\r\n"
 _REC = struct.Struct("<BQ")
 _MSG = struct.Struct("<BQHIQQ")
+_MSG_HEAD = struct.Struct("<BQHI")
 _U16 = struct.Struct("<H")
 _U32 = struct.Struct("<I")
 _U64 = struct.Struct("<Q")
@@ -74,6 +75,45 @@ def _compressor(name: str) -> Callable[[bytes], bytes] | None:
     raise BagError(f"mcap compression {name!r} is not one of {', '.join(MCAP_COMPRESSIONS)}")
 
 
+class _ChunkBuffer:
+    """The records of the open chunk: a growable byte array written in place and reused
+    from chunk to chunk (and, through a small pool, from bag to bag), so the pages of
+    a fresh allocation are touched once per process rather than once per window."""
+
+    _pool: list[np.ndarray] = []
+
+    def __init__(self, capacity: int) -> None:
+        arr = None
+        while self._pool:
+            try:
+                cand = self._pool.pop()
+            except IndexError:
+                break
+            if len(cand) >= capacity:
+                arr = cand
+                break
+        self.arr = arr if arr is not None else np.empty(capacity, dtype=np.uint8)
+        self.mv = memoryview(self.arr)
+        self.pos = 0
+
+    def reserve(self, n: int) -> None:
+        """Room for ``n`` more bytes."""
+        if self.pos + n > len(self.arr):
+            arr = np.empty(max(2 * len(self.arr), self.pos + n), dtype=np.uint8)
+            arr[:self.pos] = self.arr[:self.pos]
+            self.mv.release()
+            self.arr, self.mv = arr, memoryview(arr)
+
+    def release(self) -> None:
+        """Give the array back to the pool (the buffer is not used after this)."""
+        self.mv.release()
+        if len(self._pool) < 2:
+            self._pool.append(self.arr)
+        self.arr = np.empty(0, dtype=np.uint8)
+        self.mv = memoryview(self.arr)
+        self.pos = 0
+
+
 class McapStorage:
     """Chunked mcap file, ros2 profile.
 
@@ -98,9 +138,13 @@ class McapStorage:
         self._counts: dict[int, int] = {}
         self._start = -1
         self._end = -1
-        self._buf = bytearray()
+        self._buf = _ChunkBuffer(min(2 * chunk_size, 4 << 20) + (64 << 10))
+        # message index of the open chunk, per channel: single writes as ints in
+        # _idx_t/_idx_o, blocks as arrays in _idx_seg (the ints first moved there, so
+        # the entries keep the order written)
         self._idx_t: list[list[int]] = [[]]
         self._idx_o: list[list[int]] = [[]]
+        self._idx_seg: list[list[tuple[np.ndarray, np.ndarray]]] = [[]]
 
     def add_schema(self, sid: int, msgtype: str, msgdef: str, rihs01: str) -> None:
         rec = _record(0x03, _U16.pack(sid) + _mstr(msgtype) + _mstr("ros2msg") + _mstr(msgdef))
@@ -117,43 +161,57 @@ class McapStorage:
         assert cid == len(self._idx_t), "channel ids are consecutive from 1"
         self._idx_t.append([])
         self._idx_o.append([])
+        self._idx_seg.append([])
         self._counts[cid] = 0
 
     def write(self, cid: int, stamp_ns: int, data: bytes) -> None:
         buf = self._buf
-        off = len(buf)
+        off = buf.pos
         try:
-            buf += _MSG.pack(0x05, 22 + len(data), cid, 0, stamp_ns, stamp_ns)
-            buf += data
-        except (struct.error, TypeError) as exc:
-            del buf[off:]
+            head = _MSG.pack(0x05, 22 + len(data), cid, 0, stamp_ns, stamp_ns)
+            n = 31 + len(data)
+            if off + n > len(buf.arr):
+                buf.reserve(n)
+            mv = buf.mv
+            mv[off:off + 31] = head
+            mv[off + 31:off + n] = data
+        except (struct.error, TypeError, ValueError) as exc:
             raise BagError(f"{self.path}: cannot write a message at stamp_ns={stamp_ns!r} with "
                            f"data of type {type(data).__name__} (need an int in 0..2**64-1 ns "
                            f"and bytes): {exc}") from None
+        buf.pos = off + n
         self._idx_t[cid].append(stamp_ns)
         self._idx_o[cid].append(off)
-        if len(buf) >= self._chunk_size:
+        if buf.pos >= self._chunk_size:
             self._close_chunk()
 
     def write_block(self, cid: int, stamps: np.ndarray, payloads: np.ndarray) -> None:
         """Append ``len(stamps)`` messages of fixed size at once (rows of ``payloads``)."""
         n, size = payloads.shape
-        rec = np.empty((n, 31 + size), dtype=np.uint8)
-        rec[:, 0] = 0x05
-        rec[:, 1:9] = np.frombuffer(struct.pack("<Q", 22 + size), dtype=np.uint8)
-        rec[:, 9:11] = np.frombuffer(_U16.pack(cid), dtype=np.uint8)
-        rec[:, 11:15] = 0
+        buf = self._buf
+        buf.reserve(n * (31 + size))
+        off = buf.pos
+        rec = buf.arr[off:off + n * (31 + size)].reshape(n, 31 + size)
+        rec[:, 0:15] = np.frombuffer(_MSG_HEAD.pack(0x05, 22 + size, cid, 0), dtype=np.uint8)
         st = np.ascontiguousarray(stamps, dtype="<u8").view(np.uint8).reshape(n, 8)
         rec[:, 15:23] = st
         rec[:, 23:31] = st
         rec[:, 31:] = payloads
-        buf = self._buf
-        off = len(buf)
-        buf += rec.tobytes()
-        self._idx_t[cid].extend(stamps.tolist())
-        self._idx_o[cid].extend(range(off, off + n * (31 + size), 31 + size))
-        if len(buf) >= self._chunk_size:
+        buf.pos = off + n * (31 + size)
+        self._index(cid, np.asarray(stamps, dtype=np.uint64),
+                    np.arange(off, off + n * (31 + size), 31 + size, dtype=np.uint64))
+        if buf.pos >= self._chunk_size:
             self._close_chunk()
+
+    def _index(self, cid: int, stamps: np.ndarray, offsets: np.ndarray) -> None:
+        """Add message index entries (log times, offsets in the chunk) of channel ``cid``."""
+        seg = self._idx_seg[cid]
+        if self._idx_t[cid]:
+            seg.append((np.array(self._idx_t[cid], dtype=np.uint64),
+                        np.array(self._idx_o[cid], dtype=np.uint64)))
+            self._idx_t[cid].clear()
+            self._idx_o[cid].clear()
+        seg.append((stamps, offsets))
 
     def write_merged(self, blocks: Sequence[tuple[int, np.ndarray, np.ndarray]],
                      events: Sequence[tuple[int, int, bytes]]) -> None:
@@ -175,58 +233,61 @@ class McapStorage:
                     break
             else:
                 groups.append((stamps, [(cid, payloads)]))
-        for _, members in groups:
-            members.sort(key=lambda m: m[0])      # side by side in channel order: long runs
-        src = bytearray()
+        # the source: one record array per group (rows: the members side by side in channel
+        # order), then the events' records; messages keyed in the order of merged_order's
+        # tie rule (group by group, member by member, then the events)
+        pieces: list[memoryview] = []
         keys_t: list[np.ndarray] = []
         keys_c: list[np.ndarray] = []
         offs: list[np.ndarray] = []
         lens: list[np.ndarray] = []
         base = 0
         for stamps, members in groups:
+            members.sort(key=lambda m: m[0])      # side by side in channel order: long runs
             n = len(stamps)
             widths = [31 + p.shape[1] for _, p in members]
             row = sum(widths)
             rec = np.empty((n, row), dtype=np.uint8)
-            st = np.ascontiguousarray(stamps, dtype="<u8").view(np.uint8).reshape(n, 8)
+            st = np.empty((n, 2), dtype="<u8")
+            st[:, 0] = stamps
+            st[:, 1] = stamps
+            st16 = st.view(np.uint8)
             col = 0
+            starts = []
             for (cid, payloads), w in zip(members, widths):
-                r = rec[:, col:col + w]
-                r[:, 0] = 0x05
-                r[:, 1:9] = np.frombuffer(_U64.pack(w - 9), dtype=np.uint8)
-                r[:, 9:11] = np.frombuffer(_U16.pack(cid), dtype=np.uint8)
-                r[:, 11:15] = 0
-                r[:, 15:23] = st
-                r[:, 23:31] = st
-                r[:, 31:] = payloads
-                keys_t.append(stamps)
-                keys_c.append(np.full(n, cid, dtype=np.uint64))
-                offs.append(np.arange(base + col, base + col + n * row, row, dtype=np.int64)
-                            if n else np.empty(0, dtype=np.int64))
-                lens.append(np.full(n, w, dtype=np.int64))
+                rec[:, col:col + 15] = np.frombuffer(_MSG_HEAD.pack(0x05, w - 9, cid, 0), dtype=np.uint8)
+                rec[:, col + 15:col + 31] = st16
+                rec[:, col + 31:col + w] = payloads
+                starts.append(col)
                 col += w
-            src += rec.data
+            k = len(members)
+            keys_t.append(np.tile(stamps, k))
+            keys_c.append(np.repeat(np.array([m[0] for m in members], dtype=np.uint64), n))
+            offs.append((base + np.array(starts, dtype=np.int64)[:, None]
+                         + np.arange(0, n * row, row, dtype=np.int64)[None, :]).reshape(-1))
+            lens.append(np.repeat(np.array(widths, dtype=np.int64), n))
+            pieces.append(rec.data.cast("B"))
             base += n * row
         if events:
-            ev_t, ev_c, ev_o, ev_l = [], [], [], []
+            parts = []
+            ev_l = []
             for cid, stamp, data in events:
                 try:
-                    head = _MSG.pack(0x05, 22 + len(data), cid, 0, stamp, stamp)
+                    parts.append(_MSG.pack(0x05, 22 + len(data), cid, 0, stamp, stamp))
                 except (struct.error, TypeError) as exc:
                     raise BagError(f"{self.path}: cannot write a message at stamp_ns={stamp!r} "
                                    f"with data of type {type(data).__name__} (need an int in "
                                    f"0..2**64-1 ns and bytes): {exc}") from None
-                src += head
-                src += data
-                ev_t.append(stamp)
-                ev_c.append(cid)
-                ev_o.append(base)
+                parts.append(data)
                 ev_l.append(31 + len(data))
-                base += 31 + len(data)
-            keys_t.append(np.array(ev_t, dtype=np.uint64))
-            keys_c.append(np.array(ev_c, dtype=np.uint64))
-            offs.append(np.array(ev_o, dtype=np.int64))
-            lens.append(np.array(ev_l, dtype=np.int64))
+            src = b"".join(parts)
+            ln_ev = np.array(ev_l, dtype=np.int64)
+            keys_t.append(np.array([e[1] for e in events], dtype=np.uint64))
+            keys_c.append(np.array([e[0] for e in events], dtype=np.uint64))
+            offs.append(base + np.concatenate(([0], np.cumsum(ln_ev[:-1]))))
+            lens.append(ln_ev)
+            pieces.append(memoryview(src))
+            base += len(src)
         if not keys_t:
             return
         t = np.concatenate(keys_t).astype(np.uint64, copy=False)
@@ -234,31 +295,70 @@ class McapStorage:
         order = merged_order(t, c)
         t, c = t[order], c[order]
         o, ln = np.concatenate(offs)[order], np.concatenate(lens)[order]
-        mv = memoryview(src)
-        # contiguous runs of the source in the sorted order, copied slice by slice
-        cut = np.flatnonzero(o[1:] != o[:-1] + ln[:-1]) + 1
+        # contiguous runs of the source in the sorted order, copied slice by slice (a run
+        # never spans two pieces)
+        ends = o + ln
+        brk = o[1:] != ends[:-1]
+        if len(pieces) > 1:
+            bounds = np.cumsum([len(pc) for pc in pieces])
+            piece = np.searchsorted(bounds, o, side="right")
+            brk |= piece[1:] != piece[:-1]
+        cut = np.flatnonzero(brk) + 1
         first = np.concatenate(([0], cut))
         last = np.concatenate((cut, [len(o)])) - 1
+        run_a, run_b = o[first], ends[last]
         buf = self._buf
-        off0 = len(buf)
-        buf += b"".join([mv[a:b] for a, b in zip(o[first].tolist(),
-                                                  (o[last] + ln[last]).tolist())])
-        mv.release()
-        dest = off0 + np.concatenate(([0], np.cumsum(ln[:-1])))
-        for cid in np.unique(c).tolist():
-            mask = c == cid
-            self._idx_t[cid].extend(t[mask].tolist())
-            self._idx_o[cid].extend(dest[mask].tolist())
-        if len(buf) >= self._chunk_size:
+        buf.reserve(base)
+        off0 = buf.pos
+        mv, p = buf.mv, off0
+        if len(pieces) == 1:
+            src = pieces[0]
+            for a, b in zip(run_a.tolist(), run_b.tolist()):
+                mv[p:p + b - a] = src[a:b]
+                p += b - a
+        else:
+            p_run = piece[first]
+            shift = np.concatenate(([0], bounds[:-1]))[p_run]
+            for i, a, b in zip(p_run.tolist(), (run_a - shift).tolist(), (run_b - shift).tolist()):
+                mv[p:p + b - a] = pieces[i][a:b]
+                p += b - a
+        buf.pos = p
+        dest = np.empty(len(ln), dtype=np.int64)
+        dest[0] = off0
+        np.cumsum(ln[:-1], out=dest[1:])
+        dest[1:] += off0
+        # the index entries per channel, in the sorted order
+        by_c = np.argsort(c.astype(np.uint16), kind="stable")   # channel ids are u16: a radix sort
+        cs = c[by_c]
+        bnd = np.flatnonzero(cs[1:] != cs[:-1]) + 1
+        ts, ds = t[by_c], dest[by_c]
+        for a, b in zip([0, *bnd.tolist()], [*bnd.tolist(), len(cs)]):
+            self._index(int(cs[a]), ts[a:b], ds[a:b])
+        if buf.pos >= self._chunk_size:
             self._close_chunk()
 
     def _close_chunk(self) -> None:
         buf = self._buf
-        if not buf:
+        if not buf.pos:
             return
-        start = min(min(t) for t in self._idx_t if t)
-        end = max(max(t) for t in self._idx_t if t)
-        records = bytes(buf)
+        index = []
+        for cid in range(1, len(self._idx_t)):
+            if self._idx_t[cid]:
+                self._index(cid, np.empty(0, dtype=np.uint64), np.empty(0, dtype=np.uint64))
+            seg = self._idx_seg[cid]
+            if not seg:
+                continue
+            if len(seg) == 1:
+                t, o = seg[0]
+            else:
+                t = np.concatenate([x[0] for x in seg])
+                o = np.concatenate([x[1] for x in seg])
+            seg.clear()
+            if len(t):
+                index.append((cid, t, o))
+        start = min(int(t.min()) for _, t, _ in index)
+        end = max(int(t.max()) for _, t, _ in index)
+        records = buf.mv[:buf.pos]
         payload = self._compress(records) if self._compress else records
         head = (struct.pack("<QQQI", start, end, len(records), zlib.crc32(records))
                 + _mstr(self._compression) + _U64.pack(len(payload)))
@@ -270,24 +370,24 @@ class McapStorage:
         chunk_length = f.tell() - chunk_start
         offsets = []
         index_start = f.tell()
-        for cid, times in enumerate(self._idx_t):
-            if not times:
-                continue
-            t = np.array(times, dtype=np.uint64)
-            o = np.array(self._idx_o[cid], dtype=np.uint64)
+        pos = index_start
+        out = []
+        for cid, t, o in index:
             if len(t) > 1 and bool(np.any(t[1:] < t[:-1])):
                 order = np.argsort(t, kind="stable")
                 t, o = t[order], o[order]
             pairs = np.empty((len(t), 2), dtype="<u8")
             pairs[:, 0] = t
             pairs[:, 1] = o
-            offsets.append((cid, f.tell()))
-            body = pairs.tobytes()
-            f.write(_record(0x07, _U16.pack(cid) + _U32.pack(len(body)) + body))
-            self._counts[cid] += len(times)
-            times.clear()
-            self._idx_o[cid].clear()
-        index_length = f.tell() - index_start
+            offsets.append((cid, pos))
+            body = pairs.data.cast("B")
+            head = _REC.pack(0x07, 6 + len(body)) + _U16.pack(cid) + _U32.pack(len(body))
+            out.append(head)
+            out.append(body)
+            pos += len(head) + len(body)
+            self._counts[cid] += len(t)
+        f.write(b"".join(out))
+        index_length = pos - index_start
         offsets_map = b"".join(struct.pack("<HQ", cid, off) for cid, off in offsets)
         self._chunk_indexes.append(_record(
             0x08, struct.pack("<QQQQ", start, end, chunk_start, chunk_length)
@@ -295,7 +395,8 @@ class McapStorage:
             + _mstr(self._compression) + struct.pack("<QQ", len(payload), len(records))))
         self._start = start if self._start < 0 else min(self._start, start)
         self._end = max(self._end, end)
-        buf.clear()
+        records.release()
+        buf.pos = 0
 
     def flush(self) -> None:
         self._close_chunk()
@@ -346,9 +447,11 @@ class McapStorage:
         f.flush()
         os.fsync(f.fileno())
         f.close()
+        self._buf.release()
 
     def abort(self) -> None:
         self._file.close()
+        self._buf.release()
 
 
 # --------------------------------------------------------------------------- reading
