@@ -63,10 +63,6 @@ class _Buffered:
             self.stamps.clear()           # in place: period() holds references to the lists
             self.values.clear()
 
-    def add_block(self, stamps: np.ndarray, values: np.ndarray) -> None:
-        self._lists_to_block()
-        self.blocks.append((stamps, values))
-
     def take(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Every buffered sample as (stamps (N,) int64, values (N, n_values) float64), emptied."""
         self._lists_to_block()
@@ -115,6 +111,7 @@ class BenchRecording:
             self._buf[f"sensors/clamp_load/{k}"] = _Buffered(FixedLayout(
                 lambda t, v, k=k: encode_wrench_stamped(t, (0.0, 0.0, v[0]), frame_id=k), 1))
         self._clamp_bufs = [(self._buf[f"sensors/clamp_load/{k}"], k) for k in self.actuated]
+        self._js_buf = self._buf["truth/joint_states"]
         self._float64 = FixedLayout(lambda t, v: encode_float64(v[0]), 1, stamped=False,
                                     flush_denormals=False)
         self._commands: dict[str, tuple[list[int], list[float]]] = {}
@@ -198,16 +195,24 @@ class BenchRecording:
         if b is None:
             raise BagError(f"{self.writer.path}: {rel!r} is not a periodic topic of this "
                            f"recording (one of {', '.join(self._buf)})")
-        stamps = np.array(stamps_ns, dtype=np.int64).reshape(-1)
-        m = stamps.shape[0]
-        vals = np.array(values, dtype=np.float64)
+        if type(stamps_ns) is np.ndarray and stamps_ns.dtype == np.int64 and stamps_ns.ndim == 1:
+            stamps = stamps_ns.copy()
+        else:
+            stamps = np.array(stamps_ns, dtype=np.int64).reshape(-1)
+        if type(values) is np.ndarray and values.dtype == np.float64:
+            vals = values.copy()
+        else:
+            vals = np.array(values, dtype=np.float64)
+        m = len(stamps)
         if vals.shape != (m, b.layout.n_values):
             raise BagError(f"{self.writer.path}: a block of {rel} needs values of shape "
                            f"({m}, {b.layout.n_values}) for {m} stamps, got {vals.shape}")
         if not m:
             return
-        b.add_block(stamps, vals)
-        if rel == "truth/joint_states":
+        if b.stamps:
+            b._lists_to_block()
+        b.blocks.append((stamps, vals))
+        if b is self._js_buf:
             self._js_extra += m
 
     def end_block(self, next_stamp_ns: int) -> None:
@@ -220,7 +225,7 @@ class BenchRecording:
         recording period by period would cut them: after every ``window`` joint-state
         samples, at the stamp of the sample that follows.
         """
-        if len(self._buf["truth/joint_states"].stamps) + self._js_extra >= self.window:
+        if len(self._js_buf.stamps) + self._js_extra >= self.window:
             self._windows(int(next_stamp_ns))
 
     def _windows(self, next_stamp_ns: int | None) -> None:
