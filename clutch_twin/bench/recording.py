@@ -137,46 +137,55 @@ class BenchRecording:
         bufs = self._periodic
         if bufs is None:
             bufs = self._periodic = self._bind()
-        (js, si, so, tp, sp, tt, st) = bufs
-        if len(js[0]) + self._js_extra >= self.window:
+        (js_s, js_v, tp, si_s, si_v, so_s, so_v, sp, tt, st) = bufs
+        if len(js_s) + self._js_extra >= self.window:
             # a window: everything before this period, merged by log time; what comes at
             # this stamp (an e-stop recorded just before) waits for the next window
             self._windows(stamp_ns)
-        js[0].append(stamp_ns)
-        v = js[1]
-        v.extend(truth.position)
-        v.extend(truth.velocity)
-        v.extend(truth.effort)
+        js_s.append(stamp_ns)
+        js_v += truth.position
+        js_v += truth.velocity
+        js_v += truth.effort
         for (stamps, vals), p in zip(tp, pressures):
             stamps.append(stamp_ns)
-            vals.append(p)
-            vals.append(0.0)
+            vals += (p, 0.0)
         if fast:
             for b, k in self._clamp_bufs:
                 b.stamps.append(stamp_ns)
                 b.values.append(readings.clamp_load[k])
-            si[0].append(stamp_ns)
-            si[1].extend((readings.speed["input"], readings.torque["input"]))
-            so[0].append(stamp_ns)
-            so[1].extend((readings.speed["output"], readings.torque["output"]))
-        for due, bufs_k, source in ((pressure, sp, readings.pressure), (truth_temp, tt, truth.temperature),
-                                    (ir, st, readings.temperature)):
-            if due:
-                for (stamps, vals), k in zip(bufs_k, self.packs):
-                    stamps.append(stamp_ns)
-                    vals.append(source[k])
-                    vals.append(0.0)
+            speed, torque = readings.speed, readings.torque
+            si_s.append(stamp_ns)
+            si_v += (speed["input"], torque["input"])
+            so_s.append(stamp_ns)
+            so_v += (speed["output"], torque["output"])
+        if pressure:
+            source = readings.pressure
+            for stamps, vals, k in sp:
+                stamps.append(stamp_ns)
+                vals += (source[k], 0.0)
+        if truth_temp:
+            source = truth.temperature
+            for stamps, vals, k in tt:
+                stamps.append(stamp_ns)
+                vals += (source[k], 0.0)
+        if ir:
+            source = readings.temperature
+            for stamps, vals, k in st:
+                stamps.append(stamp_ns)
+                vals += (source[k], 0.0)
 
     def _bind(self) -> tuple:
         b = self._buf
-
-        def pair(rel: str) -> tuple[list[int], list[float]]:
-            return b[rel].stamps, b[rel].values
         ks = self.packs
-        return (pair("truth/joint_states"), pair("sensors/torque_speed/input"),
-                pair("sensors/torque_speed/output"),
-                [pair(f"truth/pressure/{k}") for k in ks], [pair(f"sensors/pressure/{k}") for k in ks],
-                [pair(f"truth/temperature/{k}") for k in ks], [pair(f"sensors/temperature/{k}") for k in ks])
+
+        def per_pack(kind: str) -> list[tuple[list[int], list[float], str]]:
+            return [(b[f"{kind}/{k}"].stamps, b[f"{kind}/{k}"].values, k) for k in ks]
+        js, si, so = b["truth/joint_states"], b["sensors/torque_speed/input"], b["sensors/torque_speed/output"]
+        return (js.stamps, js.values,
+                [(b[f"truth/pressure/{k}"].stamps, b[f"truth/pressure/{k}"].values) for k in ks],
+                si.stamps, si.values, so.stamps, so.values,
+                per_pack("sensors/pressure"), per_pack("truth/temperature"),
+                per_pack("sensors/temperature"))
 
     # -------------------------------------------------------------- blocks
     def block(self, rel: str, stamps_ns: np.ndarray, values: np.ndarray) -> None:
