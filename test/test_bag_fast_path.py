@@ -223,3 +223,64 @@ def test_the_recording_writes_the_bytes_of_per_message_writes(tmp_path, storage,
         assert (got / "bag_0.mcap").read_bytes() == (expected / "bag_0.mcap").read_bytes()
     else:
         assert sqlite_rows(got) == sqlite_rows(expected)
+
+
+# --------------------------------------------------------------------------- schema cache
+
+_FRESH = """
+import sys
+from pathlib import Path
+from clutch_twin.bag.writer import BagWriter
+from clutch_twin.bag.messages import encode_float64
+with BagWriter(Path(sys.argv[1]), chunk_size=1 << 20) as bag:
+    for i, t in enumerate(["std_msgs/msg/Float64", "sensor_msgs/msg/JointState",
+                           "diagnostic_msgs/msg/DiagnosticStatus"]):
+        h = bag.add_topic(f"/bench/t{i}", t)
+    bag.write(bag.topics["/bench/t0"], 5, encode_float64(1.0))
+print("rosbags.typesys.stores.ros2_jazzy" in sys.modules)
+"""
+
+
+def _fresh(out: Path, cache: Path | str) -> bool:
+    """Write a small bag in a new interpreter; True if it built the rosbags typestore."""
+    import os
+    import subprocess
+    import sys
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=str(root), CLUTCH_TWIN_MSGDEF_CACHE=str(cache))
+    res = subprocess.run([sys.executable, "-c", _FRESH, str(out)], env=env, capture_output=True,
+                         text=True, check=True)
+    return res.stdout.strip().splitlines()[-1] == "True"
+
+
+def test_a_new_process_writes_a_bag_from_the_schema_cache_without_the_typestore(tmp_path):
+    cache = tmp_path / "cache"
+    assert _fresh(tmp_path / "a", cache) is True           # builds it, fills the cache
+    (file,) = cache.glob("msgdefs-*.json")
+    import json
+    ts = default_typestore()
+    for msgtype, (msgdef, rihs01) in json.loads(file.read_text()).items():
+        assert msgdef == ts.generate_msgdef(msgtype, ros_version=2)[0]
+        assert rihs01 == ts.hash_rihs01(msgtype)
+    assert _fresh(tmp_path / "b", cache) is False          # from the cache
+    for a_name, b_name in (("a_0.mcap", "b_0.mcap"), ("metadata.yaml", "metadata.yaml")):
+        a = (tmp_path / "a" / a_name).read_bytes().replace(b"a_0.mcap", b"X_0.mcap")
+        b = (tmp_path / "b" / b_name).read_bytes().replace(b"b_0.mcap", b"X_0.mcap")
+        assert a == b, a_name
+
+
+@pytest.mark.parametrize("content", ["not json", '{"std_msgs/msg/Float64": 3}', "[1, 2]"])
+def test_a_broken_schema_cache_is_ignored(tmp_path, content):
+    cache = tmp_path / "cache"
+    assert _fresh(tmp_path / "a", cache) is True
+    (file,) = cache.glob("msgdefs-*.json")
+    good = file.read_text()
+    file.write_text(content)
+    assert _fresh(tmp_path / "b", cache) is True            # rebuilt, and rewritten
+    assert file.read_text() == good
+
+
+def test_the_schema_cache_can_be_turned_off(tmp_path):
+    assert _fresh(tmp_path / "a", "") is True
+    assert _fresh(tmp_path / "b", "") is True
+    assert not list(tmp_path.glob("**/msgdefs-*.json"))

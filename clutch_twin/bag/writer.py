@@ -34,6 +34,7 @@ Crash behaviour (:meth:`BagWriter.flush`): see its docstring.
 from __future__ import annotations
 
 import functools
+import json
 import os
 import secrets
 import shutil
@@ -66,6 +67,71 @@ def default_typestore() -> Any:
 
 
 _SCHEMAS: dict[tuple[int, str], tuple[Any, str, str]] = {}
+
+SCHEMA_CACHE_ENV = "CLUTCH_TWIN_MSGDEF_CACHE"
+"""Directory of the message-definition cache (default ``~/.cache/clutch_twin``, beside the
+kernels' ``jit`` cache); an empty value turns the cache off."""
+
+
+def _schema_cache_file() -> Path | None:
+    """The cache file of the default typestore's message definitions, None if off."""
+    root = os.environ.get(SCHEMA_CACHE_ENV)
+    if root is None:
+        root = os.path.join(os.path.expanduser("~"), ".cache", "clutch_twin")
+    if not root:
+        return None
+    try:
+        from importlib.metadata import version
+        rosbags = version("rosbags")
+    except Exception:                                   # noqa: BLE001 - no version, no cache
+        return None
+    return Path(root) / f"msgdefs-ros2_jazzy-rosbags{rosbags}.json"
+
+
+_DEFAULT_SCHEMAS: dict[str, tuple[str, str]] | None = None
+
+
+def _default_schema(msgtype: str) -> tuple[str, str] | None:
+    """(message definition, RIHS01 hash) of ``msgtype`` in :func:`default_typestore`.
+
+    Building the typestore costs ~0.1-0.2 s per process, so the definitions used are
+    kept in a small JSON file per rosbags version (:data:`SCHEMA_CACHE_ENV`): a new
+    process writing a bag of known types does not build it.  A missing, unreadable or
+    unwritable cache only means the typestore is built.
+    """
+    global _DEFAULT_SCHEMAS
+    if _DEFAULT_SCHEMAS is None:
+        _DEFAULT_SCHEMAS = {}
+        path = _schema_cache_file()
+        if path is not None:
+            try:
+                raw = json.loads(path.read_text(encoding="utf-8"))
+                _DEFAULT_SCHEMAS = {k: (v[0], v[1]) for k, v in raw.items()
+                                    if isinstance(v, list) and len(v) == 2
+                                    and all(isinstance(x, str) for x in v)}
+            except (OSError, ValueError, AttributeError):
+                pass
+    hit = _DEFAULT_SCHEMAS.get(msgtype)
+    if hit is not None:
+        return hit
+    schema = _schema(default_typestore(), msgtype)
+    if schema is None:
+        return None
+    _DEFAULT_SCHEMAS[msgtype] = schema
+    path = _schema_cache_file()
+    if path is not None:
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}")
+            try:
+                tmp.write_text(json.dumps({k: list(v) for k, v in sorted(_DEFAULT_SCHEMAS.items())}),
+                               encoding="utf-8")
+                os.replace(tmp, path)
+            finally:
+                tmp.unlink(missing_ok=True)
+        except OSError:
+            pass
+    return schema
 
 
 def _schema(typestore: Any, msgtype: str) -> tuple[str, str] | None:
@@ -233,7 +299,7 @@ class BagWriter:
         self.force = force
         self._check_target()
         self.storage = storage
-        self._typestore = typestore if typestore is not None else default_typestore()
+        self._typestore = typestore       # None: the default (Jazzy) store, through its cache
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.partial_path = _make_partial_dir(self.path)
         self._file_name = f"{self.path.name}_0{'.mcap' if storage == 'mcap' else '.db3'}"
@@ -301,7 +367,8 @@ class BagWriter:
             raise BagError(f"{self.path}: topic {name!r} is added twice")
         profile = qos_profile(qos, durability=durability)
         if msgtype not in self._schemas:
-            schema = _schema(self._typestore, msgtype)
+            schema = (_schema(self._typestore, msgtype) if self._typestore is not None
+                      else _default_schema(msgtype))
             if schema is None:
                 raise BagError(f"{self.path}: message type {msgtype!r} of topic {name!r} is "
                                "unknown to the typestore")
