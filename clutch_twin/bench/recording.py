@@ -115,6 +115,7 @@ class BenchRecording:
         self._float64 = FixedLayout(lambda t, v: encode_float64(v[0]), 1, stamped=False,
                                     flush_denormals=False)
         self._commands: dict[str, tuple[list[int], list[float]]] = {}
+        self._status_cache: dict[tuple, bytes] = {}     # a status repeats at 10 Hz: encoded once
         self._queue = LogTimeQueue(writer)
         self._namespace = namespace
         self.packs = list(packs)
@@ -310,11 +311,23 @@ class BenchRecording:
 
     def status(self, stamp_ns: int, program: str, state: str, step: int, step_name: str,
                reason: str, hardware_id: str = "controller", extra: Mapping[str, str] | None = None) -> None:
-        level = STATUS_LEVELS["ERROR"] if state == "aborted" else STATUS_LEVELS["OK"]
-        values = {"step": str(step), "step_name": step_name, "state": state, "reason": reason}
-        if extra:
-            values.update(extra)
-        self._event(stamp_ns, "controller/status", encode_status(program, level, state, hardware_id, values))
+        key = (program, state, str(step), step_name, reason, hardware_id,
+               tuple(extra.items()) if extra else ())
+        try:
+            data = self._status_cache.get(key)
+        except TypeError:                   # an unhashable argument: encode_status names it
+            key, data = None, None
+        if data is None:
+            level = STATUS_LEVELS["ERROR"] if state == "aborted" else STATUS_LEVELS["OK"]
+            values = {"step": str(step), "step_name": step_name, "state": state, "reason": reason}
+            if extra:
+                values.update(extra)
+            data = encode_status(program, level, state, hardware_id, values)
+            if key is not None:
+                if len(self._status_cache) > 256:
+                    self._status_cache.clear()
+                self._status_cache[key] = data
+        self._event(stamp_ns, "controller/status", data)
 
     # --------------------------------------------------------------- output
     def _write_block(self, rel: str, b: _Buffered) -> None:
