@@ -5,7 +5,9 @@ JointState with fixed joint names, a FluidPressure or Temperature with a fixed
 frame id) is a byte template with the stamp and the float64 fields at fixed
 offsets.  :class:`FixedLayout` finds those offsets from the scalar encoders of
 :mod:`clutch_twin.bag.messages` (so the bytes are identical to theirs, which the
-tests check) and fills N messages with numpy in one go.
+tests check) and fills N messages with numpy in one go.  :class:`Deferred` holds
+N such messages not encoded yet, so that a writer encodes them straight into its
+record rows (:meth:`FixedLayout.encode_into`) instead of copying them there.
 """
 from __future__ import annotations
 
@@ -67,8 +69,15 @@ class FixedLayout:
     def encode_many(self, stamps_ns: np.ndarray, values: np.ndarray) -> np.ndarray:
         """(N, size) uint8 rows: messages at ``stamps_ns`` [ns] with ``values`` (N, n_values)."""
         stamps = np.asarray(stamps_ns, dtype=np.int64)
+        out = np.empty((stamps.shape[0], self.size), dtype=np.uint8)
+        self.encode_into(out, stamps, values)
+        return out
+
+    def encode_into(self, out: np.ndarray, stamps_ns: np.ndarray, values: np.ndarray) -> None:
+        """Fill ``out`` (N, size) uint8, which may be a strided view (columns of wider rows),
+        with the messages at ``stamps_ns`` [ns] with ``values`` (N, n_values)."""
+        stamps = np.asarray(stamps_ns, dtype=np.int64)
         n = stamps.shape[0]
-        out = np.empty((n, self.size), dtype=np.uint8)
         out[:] = self.template
         so = self.stamp_offset
         if so >= 0:
@@ -81,4 +90,56 @@ class FixedLayout:
         raw = vals.view(np.uint8).reshape(n, 8 * self.n_values)
         for first, count, off in self._runs:
             out[:, off:off + 8 * count] = raw[:, 8 * first:8 * (first + count)]
-        return out
+
+
+class Deferred:
+    """N messages of one :class:`FixedLayout` to be encoded where they are written.
+
+    Stands for the (N, size) uint8 array :meth:`FixedLayout.encode_many` would give
+    (``shape``, ``dtype``, ``ndim``, ``len``, row slices, ``tobytes``, ``np.asarray``).
+    """
+
+    __slots__ = ("layout", "stamps", "values")
+    dtype = np.dtype(np.uint8)
+    ndim = 2
+
+    def __init__(self, layout: FixedLayout, stamps_ns: np.ndarray, values: np.ndarray) -> None:
+        self.layout = layout
+        self.stamps = np.asarray(stamps_ns, dtype=np.int64)
+        self.values = np.asarray(values, dtype=np.float64).reshape(len(self.stamps), layout.n_values)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return (len(self.stamps), self.layout.size)
+
+    def __len__(self) -> int:
+        return len(self.stamps)
+
+    def __getitem__(self, rows: slice) -> Deferred:
+        if not isinstance(rows, slice):
+            raise TypeError("Deferred messages are sliced by rows only")
+        return Deferred(self.layout, self.stamps[rows], self.values[rows])
+
+    def encode_into(self, out: np.ndarray) -> None:
+        self.layout.encode_into(out, self.stamps, self.values)
+
+    def __array__(self, dtype: object = None, copy: object = None) -> np.ndarray:
+        out = self.layout.encode_many(self.stamps, self.values)
+        return out if dtype is None else out.astype(dtype)
+
+    def tobytes(self) -> bytes:
+        return np.asarray(self).tobytes()
+
+    @staticmethod
+    def concatenate(parts: Sequence[Deferred]) -> Deferred:
+        """The rows of ``parts`` (of one layout) one after the other."""
+        return Deferred(parts[0].layout, np.concatenate([p.stamps for p in parts]),
+                        np.concatenate([p.values for p in parts]))
+
+
+def concatenate_payloads(parts: Sequence[np.ndarray | Deferred]) -> np.ndarray | Deferred:
+    """Row-wise concatenation of payload blocks (arrays, or :class:`Deferred` of one layout)."""
+    if all(isinstance(p, Deferred) for p in parts) \
+            and all(p.layout is parts[0].layout for p in parts):
+        return Deferred.concatenate(parts)
+    return np.concatenate([np.asarray(p) for p in parts])

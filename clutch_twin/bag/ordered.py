@@ -18,6 +18,7 @@ from typing import Sequence
 
 import numpy as np
 
+from clutch_twin.bag.bulk import Deferred, concatenate_payloads
 from clutch_twin.bag.errors import BagError
 from clutch_twin.bag.writer import BagWriter, TopicHandle
 
@@ -34,8 +35,9 @@ class LogTimeQueue:
         """Messages written so far."""
 
     def block(self, handle: TopicHandle, stamps_ns: np.ndarray | Sequence[int],
-              payloads: np.ndarray) -> None:
-        """Queue ``len(stamps_ns)`` messages of ``handle`` (stamps [ns] non-decreasing)."""
+              payloads: np.ndarray | Deferred) -> None:
+        """Queue ``len(stamps_ns)`` messages of ``handle`` (stamps [ns] non-decreasing);
+        ``payloads`` (N, size) uint8, or :class:`~clutch_twin.bag.bulk.Deferred`."""
         stamps = np.asarray(stamps_ns, dtype=np.int64)
         if not stamps.size:
             return
@@ -69,7 +71,7 @@ class LogTimeQueue:
                 stamps, payloads = parts[0]
             else:
                 stamps = np.concatenate([p[0] for p in parts])
-                payloads = np.concatenate([p[1] for p in parts])
+                payloads = concatenate_payloads([p[1] for p in parts])
             k = int(np.searchsorted(stamps, cut_ns, side="left"))
             if k:
                 blocks.append((handle, stamps[:k], payloads[:k]))

@@ -30,7 +30,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ..bag.bulk import FixedLayout
+from ..bag.bulk import Deferred, FixedLayout
 from ..bag.errors import BagError
 from ..bag.ordered import LogTimeQueue
 from ..bag.messages import (JointStateEncoder, encode_bool, encode_float64, encode_fluid_pressure,
@@ -335,7 +335,7 @@ class BenchRecording:
         if taken is None:
             return
         stamps, values = taken
-        self._queue.block(self.handles[rel], stamps, b.layout.encode_many(stamps, values))
+        self._queue.block(self.handles[rel], stamps, Deferred(b.layout, stamps, values))
         self.count += stamps.shape[0]
 
     def flush(self) -> None:

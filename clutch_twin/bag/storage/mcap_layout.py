@@ -19,6 +19,7 @@ from typing import Callable, Sequence
 import numpy as np
 import yaml
 
+from clutch_twin.bag.bulk import Deferred
 from clutch_twin.bag.errors import BagError, BagReadError
 from clutch_twin.bag.storage import ROS_DISTRO, Span, Stats, add_span, merged_order
 
@@ -196,7 +197,10 @@ class McapStorage:
         st = np.ascontiguousarray(stamps, dtype="<u8").view(np.uint8).reshape(n, 8)
         rec[:, 15:23] = st
         rec[:, 23:31] = st
-        rec[:, 31:] = payloads
+        if isinstance(payloads, Deferred):
+            payloads.encode_into(rec[:, 31:])
+        else:
+            rec[:, 31:] = payloads
         buf.pos = off + n * (31 + size)
         self._index(cid, np.asarray(stamps, dtype=np.uint64),
                     np.arange(off, off + n * (31 + size), 31 + size, dtype=np.uint64))
@@ -257,7 +261,10 @@ class McapStorage:
             for (cid, payloads), w in zip(members, widths):
                 rec[:, col:col + 15] = np.frombuffer(_MSG_HEAD.pack(0x05, w - 9, cid, 0), dtype=np.uint8)
                 rec[:, col + 15:col + 31] = st16
-                rec[:, col + 31:col + w] = payloads
+                if isinstance(payloads, Deferred):
+                    payloads.encode_into(rec[:, col + 31:col + w])
+                else:
+                    rec[:, col + 31:col + w] = payloads
                 starts.append(col)
                 col += w
             k = len(members)
