@@ -7,9 +7,10 @@ commands, status, e-stop, temperature fields; 35 235 messages, 4.74 s simulated)
 are captured once, then replayed into a new bag with no device model running:
 
 * ``periods``: period() / plates() per device period, as the runner records today;
-* ``blocks``: the same samples as numpy blocks (:meth:`BenchRecording.block`, 10
-  periods each = one controller period, events queued before, end_block) — what a
-  compiled period loop hands over; only in trees that have block().
+* ``blocks10`` / ``blocks1000``: the same samples as numpy blocks
+  (:meth:`BenchRecording.block`, 10 or 1000 periods each, the events of those periods
+  queued before, end_block) — what a compiled period loop hands over; only in trees
+  that have block().
 
 Timed: BagWriter() to close() (encoding, log-time merge, mcap/sqlite3 layout,
 metadata, fsyncs), CPU (process_time) and wall, best of ``--repeat`` replays in one
@@ -37,7 +38,6 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
 CAPTURE = Path(tempfile.gettempdir()) / "clutch_twin_bag_path_capture.pkl"
-BLOCK = 10
 
 
 # --------------------------------------------------------------------------- capture
@@ -188,12 +188,13 @@ def as_blocks(init: dict[str, Any], ops: list[tuple], size: int) -> list[tuple]:
 
 
 def replay_blocks(rec: Any, segments: list[tuple]) -> None:
+    """The segments' events, end_block, then one block per topic (fresh arrays, not copied)."""
     for events, first, blocks in segments:
         replay_periods(rec, events)
         if first is not None:
             rec.end_block(first)
         for rel, (stamps, values) in blocks.items():
-            rec.block(rel, stamps, values)
+            rec.block(rel, stamps, values, copy=False)
 
 
 def replay(tree: Path, capture_path: Path, mode: str, storage: str, repeat: int,
@@ -207,7 +208,7 @@ def replay(tree: Path, capture_path: Path, mode: str, storage: str, repeat: int,
         cap = pickle.load(f)
     init, ops = cap["init"], _prepared(cap["ops"])
     kw = {k: v for k, v in init.items() if k not in ("packs", "joint_names", "plates")}
-    segments = as_blocks(init, cap["ops"], BLOCK) if mode == "blocks" else None
+    segments = as_blocks(init, cap["ops"], int(mode[6:])) if mode.startswith("blocks") else None
     cold = repeat == 0
     if not cold:
         default_typestore()
@@ -273,7 +274,7 @@ def main() -> int:
     print(f"hm1_to_hm2 on hmcvt.yaml: {cap['messages']} messages, {cap['duration']:.3f} s simulated; "
           f"storage {args.storage}; load: {os.getloadavg()[0]:.2f} (1-min)")
     trees = [("this tree", ROOT)] + ([("before", args.before)] if args.before else [])
-    modes = {"this tree": ["periods", "blocks"], "before": ["periods"]}
+    modes = {"this tree": ["periods", "blocks10", "blocks1000"], "before": ["periods"]}
     best: dict[tuple[str, str], list[float]] = {}
     cold: dict[tuple[str, str], list[float]] = {}
     with tempfile.TemporaryDirectory() as tmp:
@@ -292,12 +293,12 @@ def main() -> int:
                     cb = cold.setdefault((name, mode), [float("inf"), float("inf")])
                     cb[0], cb[1] = min(cb[0], c[0]), min(cb[1], c[1])
         ref = kept[("this tree", "periods")]
-        print(f"{'tree':10} {'mode':8} {'CPU ms':>8} {'wall ms':>8} {'fresh CPU':>10} {'fresh wall':>10}"
+        print(f"{'tree':10} {'mode':10} {'CPU ms':>8} {'wall ms':>8} {'fresh CPU':>10} {'fresh wall':>10}"
               "  bag bytes")
         for (name, mode), (c, w) in best.items():
             fc, fw = cold[(name, mode)]
             same = "same as this tree's periods" if kept[(name, mode)] == ref else "DIFFERENT"
-            print(f"{name:10} {mode:8} {c * 1e3:8.1f} {w * 1e3:8.1f} {fc * 1e3:10.1f} {fw * 1e3:10.1f}"
+            print(f"{name:10} {mode:10} {c * 1e3:8.1f} {w * 1e3:8.1f} {fc * 1e3:10.1f} {fw * 1e3:10.1f}"
                   f"  {same}")
         if args.before:
             bc, bw = best[("before", "periods")]

@@ -84,9 +84,12 @@ class FixedLayout:
             sec, nsec = np.divmod(stamps, _NS)
             out[:, so:so + 4] = sec.astype("<i4").view(np.uint8).reshape(n, 4)
             out[:, so + 4:so + 8] = nsec.astype("<u4").view(np.uint8).reshape(n, 4)
-        vals = np.array(values, dtype="<f8").reshape(n, self.n_values)
+        vals = np.ascontiguousarray(values, dtype="<f8").reshape(n, self.n_values)
         if self.flush_denormals:
-            vals[(vals != 0.0) & (np.abs(vals) < _TINY)] = 0.0   # denormals, as the scalar encoders
+            tiny = (vals != 0.0) & (np.abs(vals) < _TINY)
+            if tiny.any():                  # denormals, as the scalar encoders (on a copy)
+                vals = vals.copy()
+                vals[tiny] = 0.0
         raw = vals.view(np.uint8).reshape(n, 8 * self.n_values)
         for first, count, off in self._runs:
             out[:, off:off + 8 * count] = raw[:, 8 * first:8 * (first + count)]

@@ -189,7 +189,7 @@ class BenchRecording:
                 per_pack("sensors/temperature"))
 
     # -------------------------------------------------------------- blocks
-    def block(self, rel: str, stamps_ns: np.ndarray, values: np.ndarray) -> None:
+    def block(self, rel: str, stamps_ns: np.ndarray, values: np.ndarray, copy: bool = True) -> None:
         """Append ``m`` samples of the periodic topic ``rel`` (a fixed-layout topic such as
         ``truth/joint_states``, ``sensors/torque_speed/input``, ``truth/pressure/k1``,
         ``sensors/clamp_load/k1``, ``truth/plates/k1``) at once.
@@ -198,19 +198,23 @@ class BenchRecording:
         far; ``values`` (m, n_values) float64, each row laid out as :meth:`period`
         / :meth:`plates` fill it (joint states: positions, velocities, efforts;
         torque_speed: speed, torque; pressure and temperature: value, variance 0.0;
-        clamp_load: the axial force).  Equivalent to ``m`` per-sample appends (the
-        arrays are copied).  Call :meth:`end_block` before the next period is recorded.
+        clamp_load: the axial force).  Equivalent to ``m`` per-sample appends.  The
+        arrays are copied unless ``copy`` is False: then int64 / float64 arrays are kept
+        as they are until written, and must not be changed after the call (pass fresh
+        arrays; a block of a window or more saves the copy's time).  Call :meth:`end_block`
+        before the next period is recorded.  About a microsecond per call: hand over
+        many periods per call.
         """
         b = self._buf.get(rel)
         if b is None:
             raise BagError(f"{self.writer.path}: {rel!r} is not a periodic topic of this "
                            f"recording (one of {', '.join(self._buf)})")
         if type(stamps_ns) is np.ndarray and stamps_ns.dtype == np.int64 and stamps_ns.ndim == 1:
-            stamps = stamps_ns.copy()
+            stamps = stamps_ns.copy() if copy else stamps_ns
         else:
             stamps = np.array(stamps_ns, dtype=np.int64).reshape(-1)
         if type(values) is np.ndarray and values.dtype == np.float64:
-            vals = values.copy()
+            vals = values.copy() if copy else values
         else:
             vals = np.array(values, dtype=np.float64)
         m = len(stamps)
