@@ -18,7 +18,6 @@ from __future__ import annotations
 import hashlib
 import sqlite3
 from pathlib import Path
-from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -26,7 +25,7 @@ import pytest
 from clutch_twin.bag.bulk import FixedLayout
 from clutch_twin.bag.messages import (JointStateEncoder, encode_bool, encode_float64,
                                       encode_fluid_pressure, encode_status, encode_temperature)
-from clutch_twin.bag.topics import STATUS_LEVELS, bench_topics, full_name, truth_joint_names
+from clutch_twin.bag.topics import STATUS_LEVELS, bench_topics, full_name
 from clutch_twin.bag.writer import BagWriter, default_typestore
 from clutch_twin.bench.recording import BenchRecording
 

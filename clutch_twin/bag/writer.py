@@ -11,7 +11,7 @@ rosbags and the ``mcap`` library; no rosbag2 install was at hand to check
 rosbags 0.11.9 can write both storages, but its per-message path costs about
 3 µs; the bench writes ~10⁶ messages a minute of simulated time, so the two
 storages are written directly by their layout modules,
-:mod:`clutch_twin.bag.storage.mcap_layout` and :mod:`~clutch_twin.bag.storage.sqlite3_layout` (mcap: chunked, per-chunk message indexes,
+:mod:`clutch_twin.bag.storage.mcap_writing` and :mod:`~clutch_twin.bag.storage.sqlite3_layout` (mcap: chunked, per-chunk message indexes,
 summary with statistics and chunk indexes, a ``rosbag2`` metadata record, as
 rosbag2's mcap plugin writes; sqlite3: rosbag2's schema version 4 tables,
 messages inserted in batches).  The round-trip tests read the results back
@@ -33,8 +33,6 @@ Crash behaviour (:meth:`BagWriter.flush`): see its docstring.
 """
 from __future__ import annotations
 
-import functools
-import json
 import os
 import secrets
 import shutil
@@ -47,6 +45,7 @@ import numpy as np
 import yaml
 
 from clutch_twin.bag.errors import BagError, BagExistsError
+from clutch_twin.bag.msgdefs import default_schema, schema_of, default_typestore  # noqa: F401
 from clutch_twin.bag.storage import METADATA_VERSION, ROS_DISTRO
 from clutch_twin.bag.storage.mcap_layout import LIBRARY, MCAP_COMPRESSIONS  # noqa: F401
 
@@ -56,98 +55,6 @@ QOS_DEPTH = 10
 
 _INFINITE = {"sec": 9223372036, "nsec": 854775807}
 """RMW_DURATION_INFINITE as ``ros2 bag record`` writes it (Jazzy)."""
-
-
-@functools.lru_cache(maxsize=1)
-def default_typestore() -> Any:
-    """The rosbags ROS 2 Jazzy typestore (built once)."""
-    from rosbags.typesys import Stores, get_typestore
-
-    return get_typestore(Stores.ROS2_JAZZY)
-
-
-_SCHEMAS: dict[tuple[int, str], tuple[Any, str, str]] = {}
-
-SCHEMA_CACHE_ENV = "CLUTCH_TWIN_MSGDEF_CACHE"
-"""Directory of the message-definition cache (default ``~/.cache/clutch_twin``, beside the
-kernels' ``jit`` cache); an empty value turns the cache off."""
-
-
-def _schema_cache_file() -> Path | None:
-    """The cache file of the default typestore's message definitions, None if off."""
-    root = os.environ.get(SCHEMA_CACHE_ENV)
-    if root is None:
-        root = os.path.join(os.path.expanduser("~"), ".cache", "clutch_twin")
-    if not root:
-        return None
-    try:
-        from importlib.metadata import version
-        rosbags = version("rosbags")
-    except Exception:                                   # noqa: BLE001 - no version, no cache
-        return None
-    return Path(root) / f"msgdefs-ros2_jazzy-rosbags{rosbags}.json"
-
-
-_DEFAULT_SCHEMAS: dict[str, tuple[str, str]] | None = None
-
-
-def _default_schema(msgtype: str) -> tuple[str, str] | None:
-    """(message definition, RIHS01 hash) of ``msgtype`` in :func:`default_typestore`.
-
-    Building the typestore costs ~0.1-0.2 s per process, so the definitions used are
-    kept in a small JSON file per rosbags version (:data:`SCHEMA_CACHE_ENV`): a new
-    process writing a bag of known types does not build it.  A missing, unreadable or
-    unwritable cache only means the typestore is built.
-    """
-    global _DEFAULT_SCHEMAS
-    if _DEFAULT_SCHEMAS is None:
-        _DEFAULT_SCHEMAS = {}
-        path = _schema_cache_file()
-        if path is not None:
-            try:
-                raw = json.loads(path.read_text(encoding="utf-8"))
-                _DEFAULT_SCHEMAS = {k: (v[0], v[1]) for k, v in raw.items()
-                                    if isinstance(v, list) and len(v) == 2
-                                    and all(isinstance(x, str) for x in v)}
-            except (OSError, ValueError, AttributeError):
-                pass
-    hit = _DEFAULT_SCHEMAS.get(msgtype)
-    if hit is not None:
-        return hit
-    schema = _schema(default_typestore(), msgtype)
-    if schema is None:
-        return None
-    _DEFAULT_SCHEMAS[msgtype] = schema
-    path = _schema_cache_file()
-    if path is not None:
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            tmp = path.with_name(f".{path.name}.{secrets.token_hex(4)}")
-            try:
-                tmp.write_text(json.dumps({k: list(v) for k, v in sorted(_DEFAULT_SCHEMAS.items())}),
-                               encoding="utf-8")
-                os.replace(tmp, path)
-            finally:
-                tmp.unlink(missing_ok=True)
-        except OSError:
-            pass
-    return schema
-
-
-def _schema(typestore: Any, msgtype: str) -> tuple[str, str] | None:
-    """(message definition, RIHS01 hash) of ``msgtype`` in ``typestore``; None if unknown
-    (cached per typestore, which the cache keeps alive)."""
-    hit = _SCHEMAS.get((id(typestore), msgtype))
-    if hit is not None and hit[0] is typestore:
-        return hit[1], hit[2]
-    if msgtype not in typestore.fielddefs:
-        return None
-    msgdef, _ = typestore.generate_msgdef(msgtype, ros_version=2)
-    rihs01 = typestore.hash_rihs01(msgtype)
-    if len(_SCHEMAS) > 1024:
-        _SCHEMAS.clear()
-    _SCHEMAS[(id(typestore), msgtype)] = (typestore, msgdef, rihs01)
-    return msgdef, rihs01
 
 
 def qos_profile(reliability: str = "reliable", depth: int = QOS_DEPTH,
@@ -235,7 +142,7 @@ class TopicHandle:
 
 from clutch_twin.bag.storage import Stats as _Stats
 from clutch_twin.bag.storage import Storage as _Storage
-from clutch_twin.bag.storage.mcap_layout import McapStorage as _McapStorage
+from clutch_twin.bag.storage.mcap_writing import McapStorage as _McapStorage
 from clutch_twin.bag.storage.sqlite3_layout import Sqlite3Storage as _Sqlite3Storage
 
 
@@ -367,8 +274,8 @@ class BagWriter:
             raise BagError(f"{self.path}: topic {name!r} is added twice")
         profile = qos_profile(qos, durability=durability)
         if msgtype not in self._schemas:
-            schema = (_schema(self._typestore, msgtype) if self._typestore is not None
-                      else _default_schema(msgtype))
+            schema = (schema_of(self._typestore, msgtype) if self._typestore is not None
+                      else default_schema(msgtype))
             if schema is None:
                 raise BagError(f"{self.path}: message type {msgtype!r} of topic {name!r} is "
                                "unknown to the typestore")

@@ -1,8 +1,9 @@
 """Storage formats of rosbag2 bags: one module per format with its read and write layout.
 
 * :mod:`clutch_twin.bag.storage.mcap_layout`: the mcap file (records, chunks,
-  message indexes, summary) — the writer's storage, the reader's fast scan and
-  ``info``'s span count from the chunk indexes;
+  message indexes, summary) — the reader's fast scan and ``info``'s span count
+  from the chunk indexes; :mod:`~clutch_twin.bag.storage.mcap_writing`: the
+  writer's storage;
 * :mod:`clutch_twin.bag.storage.sqlite3_layout`: rosbag2's sqlite3 schema
   version 4 — the writer's storage and ``info``'s span count.
 
