@@ -283,3 +283,20 @@ def test_the_schema_cache_can_be_turned_off(tmp_path):
     assert _fresh(tmp_path / "a", "") is True
     assert _fresh(tmp_path / "b", "") is True
     assert not list(tmp_path.glob("**/msgdefs-*.json"))
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_metadata_yaml_from_cached_entries_is_the_whole_dump(tmp_path, storage):
+    from clutch_twin.bag.writer import _dump_yaml
+    bag = BagWriter(tmp_path / "bag", storage=storage)
+    names = ["/bench/yes", "/bench/a:b", "/bench/#c", "/bench/null", "/bench/é", "/bench/1e3",
+             "/bench/x' y".replace(" ", "_")]
+    for i, name in enumerate(names):
+        h = bag.add_topic(name, "std_msgs/msg/Float64", qos=("reliable", "best_effort")[i % 2],
+                          durability=("volatile", "transient_local")[i % 2])
+        for k in range(i):
+            bag.write(h, 1000 * k + i, encode_float64(float(k)))
+    bag.add_topic("/bench/empty", "sensor_msgs/msg/JointState")
+    stats = bag._storage.stats()
+    assert bag._metadata_yaml(stats) == _dump_yaml(bag._metadata(stats))
+    bag.close()
