@@ -18,9 +18,15 @@ process (the typestore loaded beforehand); and one replay in a fresh process
 including the rosbags typestore load.  With ``--before DIR`` (e.g. ``git -C
 /work/main archive 192fa00 | tar -x -C DIR``) the replays run alternately in
 that tree and this one, each in its own interpreter, and the ratio is printed.
-The bags of both trees are compared byte for byte.
+The bags of both trees are compared byte for byte.  ``fresh, no cache``: the
+fresh process with the message-definition cache off (``CLUTCH_TWIN_MSGDEF_CACHE=``),
+as the very first bag on a machine.
 
-Run: .venv/bin/python benchmarks/bag_path_speed.py [--before DIR] [--storage mcap]
+``--runs``: also ``run_program`` itself, with the full bag and without, in both
+trees (alternately, own processes, best of 5): the difference is the bag's share
+of a real run through the runner's period() path.
+
+Run: .venv/bin/python benchmarks/bag_path_speed.py [--before DIR] [--storage mcap] [--runs]
 """
 from __future__ import annotations
 
@@ -238,8 +244,37 @@ def replay(tree: Path, capture_path: Path, mode: str, storage: str, repeat: int,
 
 # --------------------------------------------------------------------------- driver
 
-def _run_tree(tree: Path, mode: str, storage: str, repeat: int, keep: Path | None) -> list[list[float]]:
+_RUN_SNIPPET = """
+import math, sys, tempfile, time
+from pathlib import Path
+from clutch_twin.bench.config_model import load_bench_config
+from clutch_twin.bench.runner import run_program
+from clutch_twin.programs.schema import load_program
+root = Path(sys.argv[1])
+cfg = load_bench_config(root / "config" / "hmcvt.yaml")
+prog = load_program(root / "config" / "programs" / "hm1_to_hm2.yaml", cfg.packs)
+for bag in (True, False):
+    wall = cpu = math.inf
+    for _ in range(5):
+        with tempfile.TemporaryDirectory() as tmp:
+            t0, c0 = time.perf_counter(), time.process_time()
+            run_program(cfg, prog, Path(tmp) / "bag" if bag else None)
+            wall, cpu = min(wall, time.perf_counter() - t0), min(cpu, time.process_time() - c0)
+    print(cpu, wall)
+"""
+
+
+def _run_program_times(tree: Path) -> list[list[float]]:
+    """[[CPU, wall] with the bag, [CPU, wall] without] [s] of run_program in ``tree``."""
     env = dict(os.environ, PYTHONPATH=str(tree), PYTHONDONTWRITEBYTECODE="1")
+    out = subprocess.run([sys.executable, "-c", _RUN_SNIPPET, str(tree)], env=env,
+                         capture_output=True, text=True, check=True)
+    return [[float(x) for x in line.split()] for line in out.stdout.strip().splitlines()[-2:]]
+
+
+def _run_tree(tree: Path, mode: str, storage: str, repeat: int, keep: Path | None,
+              **env_extra: str) -> list[list[float]]:
+    env = dict(os.environ, PYTHONPATH=str(tree), PYTHONDONTWRITEBYTECODE="1", **env_extra)
     cmd = [sys.executable, str(Path(__file__).resolve()), "--replay", str(tree), "--mode", mode,
            "--storage", storage, "--repeat", str(repeat)]
     if keep is not None:
@@ -259,6 +294,7 @@ def main() -> int:
     ap.add_argument("--repeat", type=int, default=7, help="replays per process (best of)")
     ap.add_argument("--rounds", type=int, default=3, help="alternating rounds of processes")
     ap.add_argument("--recapture", action="store_true")
+    ap.add_argument("--runs", action="store_true", help="also time run_program with/without bag")
     ap.add_argument("--replay", type=Path, help=argparse.SUPPRESS)
     ap.add_argument("--mode", default="periods", help=argparse.SUPPRESS)
     ap.add_argument("--keep", type=Path, help=argparse.SUPPRESS)
@@ -277,6 +313,8 @@ def main() -> int:
     modes = {"this tree": ["periods", "blocks10", "blocks1000"], "before": ["periods"]}
     best: dict[tuple[str, str], list[float]] = {}
     cold: dict[tuple[str, str], list[float]] = {}
+    nocache: dict[tuple[str, str], list[float]] = {}
+    runs: dict[str, list[list[float]]] = {}
     with tempfile.TemporaryDirectory() as tmp:
         kept = {}
         for r in range(args.rounds):
@@ -292,19 +330,35 @@ def main() -> int:
                     c = _run_tree(tree, mode, args.storage, 0, None)[0]
                     cb = cold.setdefault((name, mode), [float("inf"), float("inf")])
                     cb[0], cb[1] = min(cb[0], c[0]), min(cb[1], c[1])
+                    c = _run_tree(tree, mode, args.storage, 0, None, CLUTCH_TWIN_MSGDEF_CACHE="")[0]
+                    cb = nocache.setdefault((name, mode), [float("inf"), float("inf")])
+                    cb[0], cb[1] = min(cb[0], c[0]), min(cb[1], c[1])
+                if args.runs:
+                    t = _run_program_times(tree)
+                    old = runs.setdefault(name, [[float("inf")] * 2, [float("inf")] * 2])
+                    for i in range(2):
+                        old[i] = [min(a, b) for a, b in zip(old[i], t[i])]
         ref = kept[("this tree", "periods")]
-        print(f"{'tree':10} {'mode':10} {'CPU ms':>8} {'wall ms':>8} {'fresh CPU':>10} {'fresh wall':>10}"
-              "  bag bytes")
+        print("bag path [ms], best: in one process (typestore loaded) / a fresh process's first "
+              "bag / the same with no message-definition cache")
+        print(f"{'tree':10} {'mode':10} {'CPU':>7} {'wall':>7} {'fresh CPU':>9} {'wall':>7}"
+              f" {'no cache CPU':>12} {'wall':>7}  bag bytes")
         for (name, mode), (c, w) in best.items():
             fc, fw = cold[(name, mode)]
+            nc, nw = nocache[(name, mode)]
             same = "same as this tree's periods" if kept[(name, mode)] == ref else "DIFFERENT"
-            print(f"{name:10} {mode:10} {c * 1e3:8.1f} {w * 1e3:8.1f} {fc * 1e3:10.1f} {fw * 1e3:10.1f}"
-                  f"  {same}")
+            print(f"{name:10} {mode:10} {c * 1e3:7.1f} {w * 1e3:7.1f} {fc * 1e3:9.1f} {fw * 1e3:7.1f}"
+                  f" {nc * 1e3:12.1f} {nw * 1e3:7.1f}  {same}")
         if args.before:
             bc, bw = best[("before", "periods")]
             for mode in modes["this tree"]:
                 c, w = best[("this tree", mode)]
                 print(f"ratio before/this tree ({mode}): CPU {bc / c:.2f}x, wall {bw / w:.2f}x")
+        for name, ((bc, bw), (nc, nw)) in runs.items():
+            print(f"run_program, {name}: with the bag CPU {bc * 1e3:.0f} ms / wall {bw * 1e3:.0f} ms "
+                  f"(RTF {cap['duration'] / bw:.1f}), without CPU {nc * 1e3:.0f} / wall {nw * 1e3:.0f} ms "
+                  f"(RTF {cap['duration'] / nw:.1f}): the bag's share CPU {(bc - nc) * 1e3:.0f} ms, "
+                  f"wall {(bw - nw) * 1e3:.0f} ms")
         print("goal: the bag's share of a hm1_to_hm2 run <= 20 ms (RTF 100 needs the whole run "
               f"<= {cap['duration'] / 100 * 1e3:.0f} ms)")
     return 0
