@@ -300,3 +300,10 @@ def test_metadata_yaml_from_cached_entries_is_the_whole_dump(tmp_path, storage):
     stats = bag._storage.stats()
     assert bag._metadata_yaml(stats) == _dump_yaml(bag._metadata(stats))
     bag.close()
+
+
+def test_the_cache_is_keyed_by_the_installed_rosbags_version():
+    from importlib.metadata import version
+
+    from clutch_twin.bag.msgdefs import _rosbags_version
+    assert _rosbags_version() == version("rosbags")

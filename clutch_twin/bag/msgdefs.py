@@ -38,12 +38,30 @@ def _schema_cache_file() -> Path | None:
         root = os.path.join(os.path.expanduser("~"), ".cache", "clutch_twin")
     if not root:
         return None
-    try:
-        from importlib.metadata import version
-        rosbags = version("rosbags")
-    except Exception:                                   # noqa: BLE001 - no version, no cache
+    rosbags = _rosbags_version()
+    if rosbags is None:
         return None
     return Path(root) / f"msgdefs-ros2_jazzy-rosbags{rosbags}.json"
+
+
+@functools.lru_cache(maxsize=1)
+def _rosbags_version() -> str | None:
+    """rosbags' installed version, from its ``.dist-info`` directory name on ``sys.path``
+    (importing importlib.metadata alone costs ~25 ms in a new process)."""
+    import sys
+    for entry in sys.path:
+        try:
+            names = os.listdir(entry or ".")
+        except OSError:
+            continue
+        for name in names:
+            if name.startswith("rosbags-") and name.endswith(".dist-info"):
+                return name[len("rosbags-"):-len(".dist-info")]
+    try:
+        from importlib.metadata import version
+        return version("rosbags")
+    except Exception:                                   # noqa: BLE001 - no version, no cache
+        return None
 
 
 _DEFAULT_SCHEMAS: dict[str, tuple[str, str]] | None = None

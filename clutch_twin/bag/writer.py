@@ -100,25 +100,31 @@ def _qos_yaml(profile: dict[str, Any]) -> str:
 _TOPIC_YAML: dict[tuple[str, str, str, str], str] = {}
 
 
-def _topic_entry_yaml(name: str, msgtype: str, profile: dict[str, Any], rihs01: str) -> str:
-    """The ``topics_with_message_count`` item of one topic dumped, up to the text of its
-    count (cached: the same topics recur in every bag of a process)."""
-    key = (name, msgtype, repr(profile), rihs01)
-    text = _TOPIC_YAML.get(key)
-    if text is None:
-        entry = [{"topic_metadata": {"name": name, "type": msgtype, "serialization_format": "cdr",
-                                     "offered_qos_profiles": [profile],
-                                     "type_description_hash": rihs01},
-                  "message_count": 0}]
-        dumped = _dump_yaml(entry)
+def _topic_entries_yaml(topics: Sequence[tuple[str, str, dict[str, Any], str]]) -> list[str]:
+    """The ``topics_with_message_count`` items of ``topics`` (name, type, QoS profile, RIHS01)
+    dumped, each up to the text of its count.  Cached: the same topics recur in every bag
+    of a process; the ones not cached yet are dumped in one call and split at the items."""
+    keys = [(name, msgtype, repr(profile), rihs01) for name, msgtype, profile, rihs01 in topics]
+    missing = [i for i, key in enumerate(keys) if key not in _TOPIC_YAML]
+    if missing:
+        entries = [{"topic_metadata": {"name": name, "type": msgtype, "serialization_format": "cdr",
+                                       "offered_qos_profiles": [profile],
+                                       "type_description_hash": rihs01},
+                    "message_count": 0} for name, msgtype, profile, rihs01 in
+                   (topics[i] for i in missing)]
+        items: list[list[str]] = []
+        for line in _dump_yaml(entries).splitlines(keepends=True):
+            if line.startswith("- "):
+                items.append([])
+            items[-1].append(line)
         tail = "  message_count: 0\n"
-        if not dumped.endswith(tail):
-            raise AssertionError(f"unexpected YAML of a topic entry: {dumped!r}")
-        text = dumped[:-len("0\n")]
+        if len(items) != len(missing) or any(not item[-1] == tail for item in items):
+            raise AssertionError("unexpected YAML of the topic entries")
         if len(_TOPIC_YAML) > 4096:
             _TOPIC_YAML.clear()
-        _TOPIC_YAML[key] = text
-    return text
+        for i, item in zip(missing, items):
+            _TOPIC_YAML[keys[i]] = "".join(item)[:-len("0\n")]
+    return [_TOPIC_YAML[key] for key in keys]
 
 
 def _wrapped(key: str, body: str) -> str:
@@ -431,10 +437,12 @@ class BagWriter:
         head = _dump_yaml({k: info[k] for k in keys[:i]})
         tail = _dump_yaml({k: info[k] for k in keys[i + 1:]})
         counts = stats.counts
-        items = [f"{_topic_entry_yaml(h.topic, h.msgtype, self._qos[h.topic], self._rihs[h.msgtype])}"
-                 f"{counts.get(h.id, 0)}\n" for h in self._topics.values()]
-        if not items:
+        handles = list(self._topics.values())
+        if not handles:
             return _dump_yaml(info)
+        texts = _topic_entries_yaml([(h.topic, h.msgtype, self._qos[h.topic], self._rihs[h.msgtype])
+                                     for h in handles])
+        items = [f"{text}{counts.get(h.id, 0)}\n" for text, h in zip(texts, handles)]
         return "".join([head, "topics_with_message_count:\n", *items, tail])
 
     def _metadata(self, stats: _Stats) -> dict[str, Any]:
