@@ -11,7 +11,7 @@ rosbags and the ``mcap`` library; no rosbag2 install was at hand to check
 rosbags 0.11.9 can write both storages, but its per-message path costs about
 3 µs; the bench writes ~10⁶ messages a minute of simulated time, so the two
 storages are written directly by their layout modules,
-:mod:`clutch_twin.bag.storage.mcap_layout` and :mod:`~clutch_twin.bag.storage.sqlite3_layout` (mcap: chunked, per-chunk message indexes,
+:mod:`clutch_twin.bag.storage.mcap_writing` and :mod:`~clutch_twin.bag.storage.sqlite3_layout` (mcap: chunked, per-chunk message indexes,
 summary with statistics and chunk indexes, a ``rosbag2`` metadata record, as
 rosbag2's mcap plugin writes; sqlite3: rosbag2's schema version 4 tables,
 messages inserted in batches).  The round-trip tests read the results back
@@ -33,7 +33,6 @@ Crash behaviour (:meth:`BagWriter.flush`): see its docstring.
 """
 from __future__ import annotations
 
-import functools
 import os
 import secrets
 import shutil
@@ -46,6 +45,7 @@ import numpy as np
 import yaml
 
 from clutch_twin.bag.errors import BagError, BagExistsError
+from clutch_twin.bag.msgdefs import default_schema, schema_of, default_typestore  # noqa: F401
 from clutch_twin.bag.storage import METADATA_VERSION, ROS_DISTRO
 from clutch_twin.bag.storage.mcap_layout import LIBRARY, MCAP_COMPRESSIONS  # noqa: F401
 
@@ -55,14 +55,6 @@ QOS_DEPTH = 10
 
 _INFINITE = {"sec": 9223372036, "nsec": 854775807}
 """RMW_DURATION_INFINITE as ``ros2 bag record`` writes it (Jazzy)."""
-
-
-@functools.lru_cache(maxsize=1)
-def default_typestore() -> Any:
-    """The rosbags ROS 2 Jazzy typestore (built once)."""
-    from rosbags.typesys import Stores, get_typestore
-
-    return get_typestore(Stores.ROS2_JAZZY)
 
 
 def qos_profile(reliability: str = "reliable", depth: int = QOS_DEPTH,
@@ -105,6 +97,36 @@ def _qos_yaml(profile: dict[str, Any]) -> str:
     return text
 
 
+_TOPIC_YAML: dict[tuple[str, str, str, str], str] = {}
+
+
+def _topic_entries_yaml(topics: Sequence[tuple[str, str, dict[str, Any], str]]) -> list[str]:
+    """The ``topics_with_message_count`` items of ``topics`` (name, type, QoS profile, RIHS01)
+    dumped, each up to the text of its count.  Cached: the same topics recur in every bag
+    of a process; the ones not cached yet are dumped in one call and split at the items."""
+    keys = [(name, msgtype, repr(profile), rihs01) for name, msgtype, profile, rihs01 in topics]
+    missing = [i for i, key in enumerate(keys) if key not in _TOPIC_YAML]
+    if missing:
+        entries = [{"topic_metadata": {"name": name, "type": msgtype, "serialization_format": "cdr",
+                                       "offered_qos_profiles": [profile],
+                                       "type_description_hash": rihs01},
+                    "message_count": 0} for name, msgtype, profile, rihs01 in
+                   (topics[i] for i in missing)]
+        items: list[list[str]] = []
+        for line in _dump_yaml(entries).splitlines(keepends=True):
+            if line.startswith("- "):
+                items.append([])
+            items[-1].append(line)
+        tail = "  message_count: 0\n"
+        if len(items) != len(missing) or any(not item[-1] == tail for item in items):
+            raise AssertionError("unexpected YAML of the topic entries")
+        if len(_TOPIC_YAML) > 4096:
+            _TOPIC_YAML.clear()
+        for i, item in zip(missing, items):
+            _TOPIC_YAML[keys[i]] = "".join(item)[:-len("0\n")]
+    return [_TOPIC_YAML[key] for key in keys]
+
+
 def _wrapped(key: str, body: str) -> str:
     """``{key: value}`` dumped, from ``body`` = the dump of ``value`` (a mapping): block
     style indents the mapping by two spaces (and sequences in it stay indentless), so this
@@ -126,7 +148,7 @@ class TopicHandle:
 
 from clutch_twin.bag.storage import Stats as _Stats
 from clutch_twin.bag.storage import Storage as _Storage
-from clutch_twin.bag.storage.mcap_layout import McapStorage as _McapStorage
+from clutch_twin.bag.storage.mcap_writing import McapStorage as _McapStorage
 from clutch_twin.bag.storage.sqlite3_layout import Sqlite3Storage as _Sqlite3Storage
 
 
@@ -190,7 +212,7 @@ class BagWriter:
         self.force = force
         self._check_target()
         self.storage = storage
-        self._typestore = typestore if typestore is not None else default_typestore()
+        self._typestore = typestore       # None: the default (Jazzy) store, through its cache
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.partial_path = _make_partial_dir(self.path)
         self._file_name = f"{self.path.name}_0{'.mcap' if storage == 'mcap' else '.db3'}"
@@ -258,11 +280,12 @@ class BagWriter:
             raise BagError(f"{self.path}: topic {name!r} is added twice")
         profile = qos_profile(qos, durability=durability)
         if msgtype not in self._schemas:
-            if msgtype not in self._typestore.fielddefs:
+            schema = (schema_of(self._typestore, msgtype) if self._typestore is not None
+                      else default_schema(msgtype))
+            if schema is None:
                 raise BagError(f"{self.path}: message type {msgtype!r} of topic {name!r} is "
                                "unknown to the typestore")
-            msgdef, _ = self._typestore.generate_msgdef(msgtype, ros_version=2)
-            rihs01 = self._typestore.hash_rihs01(msgtype)
+            msgdef, rihs01 = schema
             sid = len(self._schemas) + 1
             self._storage.add_schema(sid, msgtype, msgdef, rihs01)
             self._schemas[msgtype] = sid
@@ -352,8 +375,7 @@ class BagWriter:
             return
         try:
             stats = self._storage.stats()
-            info = self._metadata(stats)
-            body = _dump_yaml(info)
+            body = self._metadata_yaml(stats)
             self._storage.close(body.strip())
             self._closed = True
             self._write = self._closed_write
@@ -404,6 +426,24 @@ class BagWriter:
                 self._storage.abort()
             finally:
                 shutil.rmtree(self.partial_path, ignore_errors=True)
+
+    def _metadata_yaml(self, stats: _Stats) -> str:
+        """``_dump_yaml(self._metadata(stats))``, from cached pieces: a block mapping is dumped
+        key by key, and an (indentless) block sequence item by item, the same text
+        (test_bag_writer and test_bag_fast_path compare it with the whole dump)."""
+        info = self._metadata(stats)
+        keys = list(info)
+        i = keys.index("topics_with_message_count")
+        head = _dump_yaml({k: info[k] for k in keys[:i]})
+        tail = _dump_yaml({k: info[k] for k in keys[i + 1:]})
+        counts = stats.counts
+        handles = list(self._topics.values())
+        if not handles:
+            return _dump_yaml(info)
+        texts = _topic_entries_yaml([(h.topic, h.msgtype, self._qos[h.topic], self._rihs[h.msgtype])
+                                     for h in handles])
+        items = [f"{text}{counts.get(h.id, 0)}\n" for text, h in zip(texts, handles)]
+        return "".join([head, "topics_with_message_count:\n", *items, tail])
 
     def _metadata(self, stats: _Stats) -> dict[str, Any]:
         total = sum(stats.counts.values())

@@ -1,9 +1,10 @@
 """Writing the bench's topics (DESIGN §3) into a bag.
 
-The periodic topics (truth, sensors) have a fixed message layout, so their
-values are buffered per topic and serialized in blocks with
-:class:`~clutch_twin.bag.bulk.FixedLayout` (byte-identical to the scalar
-encoders); event topics (commands, e-stop, status) are encoded one by one.
+The periodic topics (truth, sensors) and the commands (std_msgs/Float64) have
+a fixed message layout, so their values are buffered per topic and serialized
+in blocks with :class:`~clutch_twin.bag.bulk.FixedLayout` (byte-identical to
+the scalar encoders); the other event topics (e-stop, status, temperature
+fields) are encoded one by one.
 Everything buffered is written at least every ``window`` device periods and
 on :meth:`BenchRecording.flush`.  The log time written into the bag equals the
 header stamp (simulated time in-process).
@@ -29,7 +30,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from ..bag.bulk import FixedLayout
+from ..bag.bulk import Deferred, FixedLayout
 from ..bag.errors import BagError
 from ..bag.ordered import LogTimeQueue
 from ..bag.messages import (JointStateEncoder, encode_bool, encode_float64, encode_fluid_pressure,
@@ -61,10 +62,6 @@ class _Buffered:
                                 np.array(self.values, dtype=np.float64).reshape(n, self.layout.n_values)))
             self.stamps.clear()           # in place: period() holds references to the lists
             self.values.clear()
-
-    def add_block(self, stamps: np.ndarray, values: np.ndarray) -> None:
-        self._lists_to_block()
-        self.blocks.append((stamps, values))
 
     def take(self) -> tuple[np.ndarray, np.ndarray] | None:
         """Every buffered sample as (stamps (N,) int64, values (N, n_values) float64), emptied."""
@@ -114,6 +111,11 @@ class BenchRecording:
             self._buf[f"sensors/clamp_load/{k}"] = _Buffered(FixedLayout(
                 lambda t, v, k=k: encode_wrench_stamped(t, (0.0, 0.0, v[0]), frame_id=k), 1))
         self._clamp_bufs = [(self._buf[f"sensors/clamp_load/{k}"], k) for k in self.actuated]
+        self._js_buf = self._buf["truth/joint_states"]
+        self._float64 = FixedLayout(lambda t, v: encode_float64(v[0]), 1, stamped=False,
+                                    flush_denormals=False)
+        self._commands: dict[str, tuple[list[int], list[float]]] = {}
+        self._status_cache: dict[tuple, bytes] = {}     # a status repeats at 10 Hz: encoded once
         self._queue = LogTimeQueue(writer)
         self._namespace = namespace
         self.packs = list(packs)
@@ -136,49 +138,58 @@ class BenchRecording:
         bufs = self._periodic
         if bufs is None:
             bufs = self._periodic = self._bind()
-        (js, si, so, tp, sp, tt, st) = bufs
-        if len(js[0]) + self._js_extra >= self.window:
+        (js_s, js_v, tp, si_s, si_v, so_s, so_v, sp, tt, st) = bufs
+        if len(js_s) + self._js_extra >= self.window:
             # a window: everything before this period, merged by log time; what comes at
             # this stamp (an e-stop recorded just before) waits for the next window
             self._windows(stamp_ns)
-        js[0].append(stamp_ns)
-        v = js[1]
-        v.extend(truth.position)
-        v.extend(truth.velocity)
-        v.extend(truth.effort)
+        js_s.append(stamp_ns)
+        js_v += truth.position
+        js_v += truth.velocity
+        js_v += truth.effort
         for (stamps, vals), p in zip(tp, pressures):
             stamps.append(stamp_ns)
-            vals.append(p)
-            vals.append(0.0)
+            vals += (p, 0.0)
         if fast:
             for b, k in self._clamp_bufs:
                 b.stamps.append(stamp_ns)
                 b.values.append(readings.clamp_load[k])
-            si[0].append(stamp_ns)
-            si[1].extend((readings.speed["input"], readings.torque["input"]))
-            so[0].append(stamp_ns)
-            so[1].extend((readings.speed["output"], readings.torque["output"]))
-        for due, bufs_k, source in ((pressure, sp, readings.pressure), (truth_temp, tt, truth.temperature),
-                                    (ir, st, readings.temperature)):
-            if due:
-                for (stamps, vals), k in zip(bufs_k, self.packs):
-                    stamps.append(stamp_ns)
-                    vals.append(source[k])
-                    vals.append(0.0)
+            speed, torque = readings.speed, readings.torque
+            si_s.append(stamp_ns)
+            si_v += (speed["input"], torque["input"])
+            so_s.append(stamp_ns)
+            so_v += (speed["output"], torque["output"])
+        if pressure:
+            source = readings.pressure
+            for stamps, vals, k in sp:
+                stamps.append(stamp_ns)
+                vals += (source[k], 0.0)
+        if truth_temp:
+            source = truth.temperature
+            for stamps, vals, k in tt:
+                stamps.append(stamp_ns)
+                vals += (source[k], 0.0)
+        if ir:
+            source = readings.temperature
+            for stamps, vals, k in st:
+                stamps.append(stamp_ns)
+                vals += (source[k], 0.0)
 
     def _bind(self) -> tuple:
         b = self._buf
-
-        def pair(rel: str) -> tuple[list[int], list[float]]:
-            return b[rel].stamps, b[rel].values
         ks = self.packs
-        return (pair("truth/joint_states"), pair("sensors/torque_speed/input"),
-                pair("sensors/torque_speed/output"),
-                [pair(f"truth/pressure/{k}") for k in ks], [pair(f"sensors/pressure/{k}") for k in ks],
-                [pair(f"truth/temperature/{k}") for k in ks], [pair(f"sensors/temperature/{k}") for k in ks])
+
+        def per_pack(kind: str) -> list[tuple[list[int], list[float], str]]:
+            return [(b[f"{kind}/{k}"].stamps, b[f"{kind}/{k}"].values, k) for k in ks]
+        js, si, so = b["truth/joint_states"], b["sensors/torque_speed/input"], b["sensors/torque_speed/output"]
+        return (js.stamps, js.values,
+                [(b[f"truth/pressure/{k}"].stamps, b[f"truth/pressure/{k}"].values) for k in ks],
+                si.stamps, si.values, so.stamps, so.values,
+                per_pack("sensors/pressure"), per_pack("truth/temperature"),
+                per_pack("sensors/temperature"))
 
     # -------------------------------------------------------------- blocks
-    def block(self, rel: str, stamps_ns: np.ndarray, values: np.ndarray) -> None:
+    def block(self, rel: str, stamps_ns: np.ndarray, values: np.ndarray, copy: bool = True) -> None:
         """Append ``m`` samples of the periodic topic ``rel`` (a fixed-layout topic such as
         ``truth/joint_states``, ``sensors/torque_speed/input``, ``truth/pressure/k1``,
         ``sensors/clamp_load/k1``, ``truth/plates/k1``) at once.
@@ -187,23 +198,35 @@ class BenchRecording:
         far; ``values`` (m, n_values) float64, each row laid out as :meth:`period`
         / :meth:`plates` fill it (joint states: positions, velocities, efforts;
         torque_speed: speed, torque; pressure and temperature: value, variance 0.0;
-        clamp_load: the axial force).  Equivalent to ``m`` per-sample appends (the
-        arrays are copied).  Call :meth:`end_block` before the next period is recorded.
+        clamp_load: the axial force).  Equivalent to ``m`` per-sample appends.  The
+        arrays are copied unless ``copy`` is False: then int64 / float64 arrays are kept
+        as they are until written, and must not be changed after the call (pass fresh
+        arrays; a block of a window or more saves the copy's time).  Call :meth:`end_block`
+        before the next period is recorded.  About a microsecond per call: hand over
+        many periods per call.
         """
         b = self._buf.get(rel)
         if b is None:
             raise BagError(f"{self.writer.path}: {rel!r} is not a periodic topic of this "
                            f"recording (one of {', '.join(self._buf)})")
-        stamps = np.array(stamps_ns, dtype=np.int64).reshape(-1)
-        m = stamps.shape[0]
-        vals = np.array(values, dtype=np.float64)
+        if type(stamps_ns) is np.ndarray and stamps_ns.dtype == np.int64 and stamps_ns.ndim == 1:
+            stamps = stamps_ns.copy() if copy else stamps_ns
+        else:
+            stamps = np.array(stamps_ns, dtype=np.int64).reshape(-1)
+        if type(values) is np.ndarray and values.dtype == np.float64:
+            vals = values.copy() if copy else values
+        else:
+            vals = np.array(values, dtype=np.float64)
+        m = len(stamps)
         if vals.shape != (m, b.layout.n_values):
             raise BagError(f"{self.writer.path}: a block of {rel} needs values of shape "
                            f"({m}, {b.layout.n_values}) for {m} stamps, got {vals.shape}")
         if not m:
             return
-        b.add_block(stamps, vals)
-        if rel == "truth/joint_states":
+        if b.stamps:
+            b._lists_to_block()
+        b.blocks.append((stamps, vals))
+        if b is self._js_buf:
             self._js_extra += m
 
     def end_block(self, next_stamp_ns: int) -> None:
@@ -216,7 +239,7 @@ class BenchRecording:
         recording period by period would cut them: after every ``window`` joint-state
         samples, at the stamp of the sample that follows.
         """
-        if len(self._buf["truth/joint_states"].stamps) + self._js_extra >= self.window:
+        if len(self._js_buf.stamps) + self._js_extra >= self.window:
             self._windows(int(next_stamp_ns))
 
     def _windows(self, next_stamp_ns: int | None) -> None:
@@ -276,18 +299,39 @@ class BenchRecording:
         self.count += 1
 
     def command(self, rel: str, stamp_ns: int, value: float) -> None:
-        self._event(stamp_ns, rel, encode_float64(value))
+        """One std_msgs/Float64 command of topic ``rel`` (buffered like a periodic topic)."""
+        try:
+            stamps, values = self._commands[rel]
+        except KeyError:
+            if rel not in self.handles:
+                raise BagError(f"{self.writer.path}: {rel!r} is not a topic of this recording") from None
+            b = self._buf[rel] = _Buffered(self._float64)
+            stamps, values = self._commands[rel] = (b.stamps, b.values)
+        stamps.append(stamp_ns)
+        values.append(value)
 
     def estop(self, stamp_ns: int, value: bool) -> None:
         self._event(stamp_ns, "estop", encode_bool(value))
 
     def status(self, stamp_ns: int, program: str, state: str, step: int, step_name: str,
                reason: str, hardware_id: str = "controller", extra: Mapping[str, str] | None = None) -> None:
-        level = STATUS_LEVELS["ERROR"] if state == "aborted" else STATUS_LEVELS["OK"]
-        values = {"step": str(step), "step_name": step_name, "state": state, "reason": reason}
-        if extra:
-            values.update(extra)
-        self._event(stamp_ns, "controller/status", encode_status(program, level, state, hardware_id, values))
+        key = (program, state, str(step), step_name, reason, hardware_id,
+               tuple(extra.items()) if extra else ())
+        try:
+            data = self._status_cache.get(key)
+        except TypeError:                   # an unhashable argument: encode_status names it
+            key, data = None, None
+        if data is None:
+            level = STATUS_LEVELS["ERROR"] if state == "aborted" else STATUS_LEVELS["OK"]
+            values = {"step": str(step), "step_name": step_name, "state": state, "reason": reason}
+            if extra:
+                values.update(extra)
+            data = encode_status(program, level, state, hardware_id, values)
+            if key is not None:
+                if len(self._status_cache) > 256:
+                    self._status_cache.clear()
+                self._status_cache[key] = data
+        self._event(stamp_ns, "controller/status", data)
 
     # --------------------------------------------------------------- output
     def _write_block(self, rel: str, b: _Buffered) -> None:
@@ -295,7 +339,7 @@ class BenchRecording:
         if taken is None:
             return
         stamps, values = taken
-        self._queue.block(self.handles[rel], stamps, b.layout.encode_many(stamps, values))
+        self._queue.block(self.handles[rel], stamps, Deferred(b.layout, stamps, values))
         self.count += stamps.shape[0]
 
     def flush(self) -> None:
