@@ -16,11 +16,12 @@
 Run: .venv/bin/python benchmarks/run_speed.py
 
 Issue 14 item 4 (a faster in-process core): hm1_to_hm2.yaml with the full bag and
-without, pure Python and with the numba driveline kernels (``CLUTCH_TWIN_JIT=1``,
-:mod:`clutch_twin.physics.jit`), and with ``--before DIR`` (a ``git archive`` of the
+without, pure Python and with the compiled period loop (``CLUTCH_TWIN_JIT=1``,
+:mod:`clutch_twin.bench.compiled`), and with ``--before DIR`` (a ``git archive`` of the
 commit before) that tree too, each in its own process, alternately (best of 3
 rounds x 5 runs), wall and CPU-time RTF; a fresh process's first run with a cold and
-a warm kernel cache (compile time included); the solve_ivp ratio with the kernels.
+a warm kernel cache (numba's cache and the mode modules in a temporary directory;
+compile time included); the solve_ivp ratio with the compiled loop.
 Goals: RTF >= 100 with the full bag, >= 200 without.
 
 Also: RTF of config/programs/separation.yaml on config/separation_bench.yaml (plate
@@ -165,7 +166,8 @@ def item4_rtf(tree: Path, jit: bool, cache: Path, runs: int = 5) -> list[float]:
     import os
     import subprocess
     env = dict(os.environ, PYTHONPATH=str(tree), PYTHONDONTWRITEBYTECODE="1",
-               CLUTCH_TWIN_JIT="1" if jit else "0", CLUTCH_TWIN_JIT_CACHE=str(cache))
+               CLUTCH_TWIN_JIT="1" if jit else "0", CLUTCH_TWIN_JIT_CACHE=str(cache),
+               NUMBA_CACHE_DIR=str(cache / "numba"))
     out = subprocess.run([sys.executable, "-c", _ITEM4_SNIPPET, str(tree), str(runs)], env=env,
                          capture_output=True, text=True, check=True)
     return [float(x) for x in out.stdout.split()]
@@ -179,7 +181,7 @@ def item4(before: Path | None) -> None:
         warm = item4_rtf(ROOT, True, Path(tmp) / "cold", runs=1)      # loads them from the cache
         plain_start = item4_rtf(ROOT, False, Path(tmp) / "cold", runs=1)
         trees = [("before", before, False)] if before else []
-        trees += [("pure Python", ROOT, False), ("numba kernels", ROOT, True)]
+        trees += [("pure Python", ROOT, False), ("compiled loop", ROOT, True)]
         best: dict[str, list[float]] = {}
         for _ in range(3):                      # alternately, so every variant sees the same load
             for label, tree, jit in trees:
@@ -194,13 +196,13 @@ def item4(before: Path | None) -> None:
         print(f"  {label:<14} full bag: RTF {r[0]:6.1f} (CPU-time RTF {r[1]:6.1f});  "
               f"no bag: RTF {r[2]:6.1f} (CPU-time RTF {r[3]:6.1f})")
     if before:
-        b, a = best["before"], best["numba kernels"]
+        b, a = best["before"], best["compiled loop"]
         p = best["pure Python"]
         print(f"  after/before, CPU-time RTF: full bag x{a[1] / b[1]:.2f} (pure Python x{p[1] / b[1]:.2f}), "
               f"no bag x{a[3] / b[3]:.2f} (pure Python x{p[3] / b[3]:.2f})")
     print(f"  fresh process, first run without a bag: pure Python {plain_start[4]:.2f} s "
           f"({plain_start[5]:.2f} s from process start, RTF incl. imports {plain_start[6] / plain_start[5]:.1f}); "
-          f"numba, cold cache {cold[4]:.2f} s (compiling every mode; {cold[5]:.2f} s from start, "
+          f"compiled loop, cold cache {cold[4]:.2f} s (compiling the loop and every mode; {cold[5]:.2f} s from start, "
           f"RTF {cold[6] / cold[5]:.1f}), warm cache {warm[4]:.2f} s ({warm[5]:.2f} s from start, "
           f"RTF {warm[6] / warm[5]:.1f})")
 
@@ -376,7 +378,7 @@ def ivp_ratios() -> None:
           f"peak {peak:.1f} N·m vs ours {peak_ours:.1f} N·m; {sim:.3f} s simulated in {wall:.3f} s, "
           f"RTF {sim / wall:.1f}")
     print(f"ratio RTF ours (no bag) / solve_ivp = {(ours.duration / wall_ours) / (sim / wall):.1f}; "
-          f"with the numba kernels (CLUTCH_TWIN_JIT=1, same peak: "
+          f"with the compiled loop (CLUTCH_TWIN_JIT=1, same peak: "
           f"{ours_jit.packs['k1'].peak_torque == peak_ours}) "
           f"{(ours_jit.duration / wall_jit) / (sim / wall):.1f}")
 

@@ -316,12 +316,13 @@ def _record_chunk(fast: Any, rec: BenchRecording | None, n0: int, done: int, t_s
     ticks = [int(round(t_start * NS))] + stamps[:-1]            # each period's controller tick
     hb, st_every = every["heartbeat"], every["status"]
     st = ex.status
-    for i in range(done):
-        n = n0 + i
+    end = n0 + done
+    due = sorted(set(range(-(-n0 // hb) * hb, end, hb)) | set(range(-(-n0 // st_every) * st_every, end, st_every)))
+    for n in due:                   # the periods with a heartbeat or a status, in order
         if n % hb == 0:
-            _record_commands(rec, ticks[i], cmds, last_sent, True)
+            _record_commands(rec, ticks[n - n0], cmds, last_sent, True)
         if n % st_every == 0:
-            rec.status(ticks[i], st.program, st.state, st.step_index, st.step_name, st.reason)
+            rec.status(ticks[n - n0], st.program, st.state, st.step_index, st.step_name, st.reason)
     if block_open:
         rec.end_block(stamps[0])
     m = np.arange(n0 + 1, n0 + done + 1)
