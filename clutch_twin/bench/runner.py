@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from ..bag.writer import BagWriter
 from ..programs.executor import Commands, ProgramExecutor
 from ..progress import progress
@@ -229,10 +231,10 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
     st = ex.status
     for k in packs:
         s = summary[k]
-        e = [abs(x) for x in efforts[k]]
-        if e:
-            i_peak = max(range(len(e)), key=e.__getitem__)
-            s.peak_torque, s.peak_time = e[i_peak], t0 + (i_peak + 1) * period
+        e = np.abs(np.array(efforts[k], dtype=np.float64))
+        if e.size:
+            i_peak = int(np.argmax(e))            # the first maximum, as max(range, key) finds
+            s.peak_torque, s.peak_time = float(e[i_peak]), t0 + (i_peak + 1) * period
         s.peak_friction_power = powers[k]
         s.max_temperature = max_temp.get(k, -math.inf)
         s.friction_work = dev.plant.pack_work(k)
@@ -241,7 +243,7 @@ def run_program(cfg: BenchConfig, program: Program, out: Path | str | None, *, s
             s.heat_to_oil, s.heat_stored = th.heat_to_oil, th.heat_stored
         if s.peak_torque > 0.0:
             thr = 0.01 * s.peak_torque
-            s.torque_rise_time = t0 + (next(i for i, x in enumerate(e) if x > thr) + 1) * period
+            s.torque_rise_time = t0 + (int(np.argmax(e > thr)) + 1) * period
             locks = [t for t in dev.plant.stuck_times(k) if t >= s.torque_rise_time]
             if locks:
                 s.lock_up_time = locks[0]
@@ -278,7 +280,6 @@ def _fast_loop(dev: BenchDevices, drive: DriveTraces | None, every: dict[str, in
 def _stamps(t: Any) -> Any:
     """``int(round(t * NS))`` of every time in array ``t`` [s] (what the Python loop stamps:
     ``numpy.rint`` rounds half to even as ``round`` does), as int64."""
-    import numpy as np
     return np.rint(t * NS).astype(np.int64)
 
 
@@ -291,7 +292,6 @@ def _record_chunk(fast: Any, rec: BenchRecording | None, n0: int, done: int, t_s
 
     The window check of these blocks (:meth:`BenchRecording.end_block`) is left to whatever
     records the next period, once the events before it (its controller tick) are recorded."""
-    import numpy as np
     L = fast.L
     OT = fast.OT[:done]
     OJ = fast.OJ[:done]
