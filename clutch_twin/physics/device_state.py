@@ -354,6 +354,16 @@ _NOISE: dict[int, tuple[list[float], np.ndarray]] = {}
 _NOISE_MAX = 256
 
 
+def _register_block(noise: list[float], block: np.ndarray) -> None:
+    """:attr:`Sensor.block_hook`: keep the array a refill drew (no copy from the list later)."""
+    if len(_NOISE) >= _NOISE_MAX:
+        del _NOISE[next(iter(_NOISE))]
+    _NOISE[id(noise)] = (noise, block)
+
+
+Sensor.block_hook = _register_block
+
+
 def sensor_noise(x: Sensor) -> np.ndarray:
     """``x``'s current noise block as float64 (cached per list object; refills make a new list).
 

@@ -137,6 +137,9 @@ class Sensor:
     ``noise_sigma`` (of one reading).
     """
 
+    #: called with (list, array) of every new noise block (the compiled loop keeps the array)
+    block_hook = None
+
     def __init__(self, name: str, *, range_min: float, range_max: float,
                  noise_sigma: float = 0.0, time_constant: float = 0.0, resolution: float = 0.0,
                  dead_band: float = 0.0, samples_per_reading: float = 1.0, rate: float = 1000.0,
@@ -202,7 +205,11 @@ class Sensor:
         i = self._next
         noise = self._noise
         if i >= len(noise):
-            noise = self._noise = self._rng.standard_normal(NOISE_BLOCK).tolist()
+            block = self._rng.standard_normal(NOISE_BLOCK)
+            noise = self._noise = block.tolist()
+            hook = Sensor.block_hook
+            if hook is not None:
+                hook(noise, block)
             i = 0
         self._next = i + 1
         x = y + self.noise_sigma * noise[i]
