@@ -132,3 +132,23 @@ def test_a_study_point_uses_the_compiled_loop_by_default_with_the_same_result(mo
     fast = run_point(spec, 0, point)
     assert compiled.STATS["periods"] - before > 0.98 * plain["duration"] / 1e-3
     assert plain["status"] == "done" and fast == plain
+
+
+def test_a_mode_cache_that_cannot_be_written_runs_those_periods_in_python_with_a_warning(
+        tmp_path, monkeypatch):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("not a directory")
+    monkeypatch.setattr(compiled, "_BY_SOURCE", {})
+    monkeypatch.setattr(compiled, "_KERNELS", {})
+    monkeypatch.setattr(compiled, "_WARNED", set())
+    cfg = load_bench_config(CONFIG / "hmcvt.yaml")
+    prog = load_program(CONFIG / "programs" / "engage.yaml", cfg.packs)
+    monkeypatch.setenv("CLUTCH_TWIN_JIT", "0")
+    plain = run_program(cfg, prog, None).as_dict()
+    monkeypatch.setenv("CLUTCH_TWIN_JIT", "1")
+    monkeypatch.setenv("CLUTCH_TWIN_JIT_CACHE", str(blocker / "jit"))
+    before = compiled.STATS["periods"]
+    with pytest.warns(UserWarning, match="runs in Python"):
+        res = run_program(cfg, prog, None).as_dict()
+    assert compiled.STATS["periods"] == before
+    assert res == plain

@@ -36,6 +36,7 @@ from __future__ import annotations
 import ast
 import math
 import re
+import warnings
 from typing import TYPE_CHECKING, Any, Sequence
 
 import numpy as np
@@ -250,6 +251,13 @@ def _load(text: str) -> Any:
 
 
 _ENTRY: dict[str, Any] = {}
+_WARNED: set[str] = set()
+
+
+def _warn_once(text: str) -> None:
+    if text not in _WARNED:
+        _WARNED.add(text)
+        warnings.warn(f"CLUTCH_TWIN_JIT: {text}", stacklevel=3)
 
 
 def _entry_point(dispatcher: Any) -> Any:
@@ -329,6 +337,7 @@ class BenchKernel:
         self._alloc(1024)
         self.chunks = 0
         self.periods = 0
+        self.broken = False
         self._by_mode: dict[tuple[int, ...], Any] = {}
         # the periods left to Python are few: their modes need no numba stepper of their own
         dl.bench_loop = True
@@ -466,6 +475,15 @@ class BenchKernel:
             dev.truth = plant.truth()
 
     # ------------------------------------------------------------------ running
+    def _compile(self, fns: tuple[Any, Any], consts: np.ndarray) -> None:
+        """Type the loop for this bench's arrays with a call that runs no period."""
+        self.chunk(*fns, 0, 0, self.I, self.F.copy(), self.S.copy(), self.VS.copy(), self.VP,
+                   self.MS.copy(), self.MP, self.BS.copy(), self.BP, self.TS.copy(), self.TP,
+                   self.TT.copy(), self.SS.copy(), self.SP, self.NZ, self.NZLEN, self.R.copy(),
+                   self.CMD, self.WQ, self.MSL, self.BSL, self.CL, self.LP, self.HN, self.HW,
+                   self.WP.copy(), self.FP.copy(), self.NFN.copy(), self.OT, self.OJ, self.OP,
+                   self.OTT, self.OR, self.OFP, consts)
+
     def kernel(self) -> Any:
         """The chunk kernel of the driveline's current mode (None: the mode cannot be compiled)."""
         plant = self.dev.plant
@@ -482,7 +500,10 @@ class BenchKernel:
             k = None
             if built is not None:
                 text, consts = built
-                k = (_load(text), np.array(consts, dtype=np.float64))
+                try:
+                    k = (_load(text), np.array(consts, dtype=np.float64))
+                except Exception as exc:  # noqa: BLE001 - a cache or numba failure: Python runs it
+                    _warn_once(f"a driveline mode runs in Python ({type(exc).__name__}: {exc})")
             if len(_BY_SOURCE) > 256:
                 _BY_SOURCE.clear()
             _BY_SOURCE[src] = k
@@ -494,13 +515,20 @@ class BenchKernel:
         """Run up to ``nmax`` quiet periods from period ``n0``; (periods run, why it stopped).
 
         The outputs of the periods run are in ``OT``, ``OJ``... rows ``0 .. periods - 1``."""
-        k = self.kernel()
+        k = None if self.broken else self.kernel()
         if k is None:
             return 0, OTHER
         fns, consts = k
         if nmax > self._out_rows:
             self._alloc(max(nmax, 2 * self._out_rows))
         self._pack(cmds, watch, ex)
+        if self._call is self.chunk and not self.chunk.overloads:
+            try:                        # compile (or load) the loop before it touches any state
+                self._compile(fns, consts)
+            except Exception as exc:  # noqa: BLE001 - numba could not build it: Python runs it
+                _warn_once(f"the bench runs in Python ({type(exc).__name__}: {exc})")
+                self.broken = True
+                return 0, OTHER
         done, why = self._call(*fns, nmax, n0, self.I, self.F, self.S, self.VS, self.VP, self.MS, self.MP, self.BS,
                          self.BP, self.TS, self.TP, self.TT, self.SS, self.SP, self.NZ, self.NZLEN, self.R,
                          self.CMD, self.WQ, self.MSL, self.BSL, self.CL, self.LP, self.HN, self.HW, self.WP,
