@@ -53,18 +53,37 @@ class CheckingExecutor(ProgramExecutor):
         return out
 
 
-#: (bench, program, the least share of quiet updates: judder_3 ramps its commands)
+#: a ramped speed and a ramped valve, then a hold (the ramps' updates are not quiet)
+RAMPS = """
+name: ramps
+limits: {max_plate_temperature: 300.0, max_slip_time: 8.0, lock_threshold: 1.0}
+steps:
+  - name: ramp up
+    set: {motor_speed: {ramp_to: 230.38, duration: 0.5}, brake_current: 0.14}
+    wait: {time: 0.8}
+  - name: engage
+    set: {valve: {k1: {ramp_to: 1.0, duration: 0.3}}}
+    wait:
+      until: {slip_below: {pack: k1, value: 0.5}, hold: 0.2}
+      timeout: 5.0
+  - name: hold
+    wait: {time: 0.5}
+"""
+
+#: (bench, program, the least share of quiet updates)
 CASES = [("hmcvt.yaml", "engage.yaml", 0.99), ("hmcvt.yaml", "hm1_to_hm2.yaml", 0.99),
-         ("single_clutch.yaml", "engage.yaml", 0.99), ("hmcvt.yaml", "judder_3.yaml", 0.8)]
+         ("single_clutch.yaml", "engage.yaml", 0.99), ("hmcvt.yaml", RAMPS, 0.6)]
 
 
-@pytest.mark.parametrize("config,program,share", CASES)
-def test_updates_a_watch_calls_quiet_change_nothing(monkeypatch, config, program, share):
+@pytest.mark.parametrize("config,program,share", CASES, ids=["engage", "hm1_to_hm2", "single", "ramps"])
+def test_updates_a_watch_calls_quiet_change_nothing(monkeypatch, tmp_path, config, program, share):
     cfg = load_bench_config(ROOT / "config" / config)
-    try:
-        prog = load_program(ROOT / "config" / "programs" / program, cfg.packs)
-    except Exception as exc:  # noqa: BLE001 - a program for another bench
-        pytest.fail(f"{program} does not load on {config}: {exc}")
+    if program == RAMPS:
+        path = tmp_path / "ramps.yaml"
+        path.write_text(RAMPS)
+    else:
+        path = ROOT / "config" / "programs" / program
+    prog = load_program(path, cfg.packs)
     monkeypatch.setattr(runner_mod, "ProgramExecutor", CheckingExecutor)
     CheckingExecutor.quiet_updates = CheckingExecutor.loud_updates = 0
     res = runner_mod.run_program(cfg, prog, None)
