@@ -634,7 +634,20 @@ def _coerce(value: Any, tp: Any) -> Any:
     return value
 
 
+#: resolved annotations per dataclass (typing.get_type_hints evaluates every annotation string
+#: again on each call: ~0.2 ms per class, ~3.5 ms of a bench config's 10 ms)
+_FIELD_TYPES: dict[type, dict[str, Any]] = {}
+
+
 def _field_types(cls: type) -> dict[str, Any]:
+    """Resolved annotations of dataclass ``cls`` (cached per class; do not modify the result)."""
+    hit = _FIELD_TYPES.get(cls)
+    if hit is None:
+        hit = _FIELD_TYPES[cls] = _resolve_field_types(cls)
+    return hit
+
+
+def _resolve_field_types(cls: type) -> dict[str, Any]:
     """Resolved annotations of dataclass ``cls``; unresolvable ones fall back to the default's type."""
     try:
         return typing.get_type_hints(cls)

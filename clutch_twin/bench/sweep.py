@@ -31,9 +31,9 @@ from ..bag.writer import BagError
 from ..config import ConfigError, LocatedError, parse_yaml_scalar
 from ..physics.params import ParamError
 from ..progress import progress
-from ..study.backends import open_backend
+from ..study.backends import ProcessBackend, open_backend
 from ..study.designs import Axis, design_points, parse_axes, parse_design
-from ..study.task import RunSpec, prepare, resolve_paths, run_point
+from ..study.task import RunSpec, prepare, resolve_paths, run_point, warm
 
 METRICS = ("peak_torque", "lock_up_time", "slip_time", "friction_work", "peak_friction_power",
            "max_temperature")
@@ -60,21 +60,37 @@ def validate_points(spec: RunSpec, axes: Sequence[Axis], points: Sequence[list[t
 
     Returns the bench's pack names.
     """
-    def check(overrides: list[str], what: str, with_drive: bool = False, opt: str = "--vary") -> Any:
+    # the axis checks' configs: in a grid they are points too, checked once (the axes' sizes summed)
+    checked: dict[tuple[str, ...], Any] = {}
+
+    def check(overrides: list[str], what: str, with_drive: bool = False, opt: str = "--vary",
+              remember: bool = False) -> Any:
+        key = tuple(overrides)
+        if key in checked:
+            return checked[key]
         try:
-            return prepare(spec, overrides, with_drive=with_drive)[0]
+            cfg = prepare(spec, overrides, with_drive=with_drive)[0]
         except (LocatedError, ParamError, BagError) as exc:
             raise ConfigError(opt, what, f"{exc}") from None
+        if remember:
+            checked[key] = cfg
+        return cfg
 
     cfg = check([], " ".join(spec.fixed) or "(no overrides)", with_drive=True, opt="--set")
     # each value of a list axis alone first: the message then names the culprit exactly
     first = dict(points[0]) if points else {}
     for a in axes:
         for v in (a.values or ()):
-            check([f"{k}={first[k] if k != a.key else v}" for k in first], f"{a.key}={v}")
+            check([f"{k}={first[k] if k != a.key else v}" for k in first], f"{a.key}={v}", remember=True)
     for point in points:
         cfg = check([f"{k}={v}" for k, v in point], ", ".join(f"{k}={v}" for k, v in point))
     return list(cfg.packs)
+
+
+def _forks() -> bool:
+    """True if a process pool forks its workers (they inherit this process's warm state)."""
+    import multiprocessing
+    return multiprocessing.get_start_method(allow_none=False) == "fork"
 
 
 def _columns(axes: Sequence[Axis], packs: Sequence[str], bags: bool) -> list[str]:
@@ -177,7 +193,9 @@ def run_sweep(config: str, program: str, vary: Sequence[str], out: Path, *, fixe
             raise BagError(f"{bag}: a bag of an unfinished point exists; remove it to resume")
         tasks.append((worker_spec, i, [f"{k}={v}" for k, v in points[i]], bag))
     # the backend (a cluster to reach or start) before anything is written
-    backend = open_backend(scheduler, jobs) if tasks else None
+    backend = open_backend(scheduler, jobs, warm, (worker_spec,)) if tasks else None
+    if isinstance(backend, ProcessBackend) and _forks():
+        warm(worker_spec)           # once here: the forked workers start warm
     out.mkdir(parents=True, exist_ok=True)
     (out / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")
     cols = _columns(axes, packs, bags)

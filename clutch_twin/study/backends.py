@@ -18,7 +18,8 @@ from __future__ import annotations
 import logging
 import os
 import re
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import as_completed as futures_completed
 from typing import Any, Callable, Iterator, Sequence
 
 from ..config import ConfigError
@@ -62,23 +63,25 @@ class ProcessBackend(Backend):
 
     name = "processes"
 
-    def __init__(self, jobs: int) -> None:
+    def __init__(self, jobs: int, initializer: Callable[..., Any] | None = None,
+                 initargs: tuple = ()) -> None:
         self.workers = jobs
+        self.initializer = initializer
+        self.initargs = initargs
         self._pool: ProcessPoolExecutor | None = None
 
     def as_completed(self, fn: Callable[..., Any], tasks: Sequence[tuple]) -> Iterator[tuple[int, Any]]:
         if self._pool is None:
-            self._pool = ProcessPoolExecutor(max_workers=self.workers)
+            self._pool = ProcessPoolExecutor(max_workers=self.workers, initializer=self.initializer,
+                                             initargs=self.initargs)
         futures = {self._pool.submit(fn, *args): i for i, args in enumerate(tasks)}
-        pending = set(futures)
         try:
-            while pending:
-                done, pending = wait(pending, return_when=FIRST_COMPLETED)
-                for f in done:
-                    exc = f.exception()
-                    yield futures[f], exc if exc is not None else f.result()
+            # as_completed waits on every future once (wait() per result would be O(n^2))
+            for f in futures_completed(futures):
+                exc = f.exception()
+                yield futures[f], exc if exc is not None else f.result()
         finally:
-            for f in pending:
+            for f in futures:
                 f.cancel()
 
     def close(self) -> None:
@@ -140,8 +143,12 @@ class DaskBackend(Backend):
             self._cluster.close()
 
 
-def open_backend(scheduler: str | None, jobs: int | None) -> Backend:
-    """The backend for ``--scheduler`` / ``--jobs`` (ConfigError for a bad scheduler)."""
+def open_backend(scheduler: str | None, jobs: int | None, initializer: Callable[..., Any] | None = None,
+                 initargs: tuple = ()) -> Backend:
+    """The backend for ``--scheduler`` / ``--jobs`` (ConfigError for a bad scheduler).
+
+    ``initializer(*initargs)`` runs once in each process-pool worker when it starts.
+    """
     if scheduler:
         s = scheduler.strip()
         if not (_LOCAL.match(s) or _TCP.match(s)):
@@ -150,4 +157,4 @@ def open_backend(scheduler: str | None, jobs: int | None) -> Backend:
     if jobs is not None and jobs < 1:
         raise ConfigError("--jobs", str(jobs), "must be >= 1")
     n = jobs or os.cpu_count() or 1
-    return ProcessBackend(n) if n > 1 else Backend()
+    return ProcessBackend(n, initializer, initargs) if n > 1 else Backend()

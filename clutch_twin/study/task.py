@@ -70,6 +70,35 @@ def prepare(spec: RunSpec, overrides: Sequence[str] = (), *, with_drive: bool = 
     return cfg, prog, drive
 
 
+#: simulated seconds of the warm-up run at most (s); a longer program stops there
+WARM_DURATION = 10.0
+#: (config, program) pairs this process has already run once (see :func:`warm`)
+_WARM: set[tuple[str, str]] = set()
+
+
+def warm(spec: RunSpec) -> None:
+    """Run ``spec``'s program once without overrides, so this process is ready for points.
+
+    The first run of a process imports the runner and numba, initialises numba's
+    targets and loads the compiled kernels from the disk cache (about 0.5 s on
+    this machine, against ~25 ms for a warm point).  Done once per process and
+    ``(config, program)``, at most :data:`WARM_DURATION` simulated; a process forked
+    after it inherits the warm state.
+    Never raises: a bad spec is reported by the validation and the points.
+    """
+    key = (spec.config, spec.program)
+    if key in _WARM:
+        return
+    _WARM.add(key)
+    try:
+        from ..bench.runner import run_program
+        cfg, prog, drive = prepare(spec)
+        run_program(cfg, prog, None, seed=spec.seed, max_duration=min(spec.max_duration, WARM_DURATION),
+                    drive=drive, study=True)
+    except Exception:  # noqa: BLE001 - the points report what is wrong
+        pass
+
+
 def _error(index: int, exc: BaseException) -> dict[str, Any]:
     text = " ".join(str(exc).split()) or type(exc).__name__
     return {"index": index, "status": "error", "error": f"{type(exc).__name__}: {text}",
