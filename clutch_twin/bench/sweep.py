@@ -31,7 +31,7 @@ from ..bag.writer import BagError
 from ..config import ConfigError, LocatedError, parse_yaml_scalar
 from ..physics.params import ParamError
 from ..progress import progress
-from ..study.backends import ProcessBackend, open_backend
+from ..study.backends import ProcessBackend, forks, open_backend
 from ..study.designs import Axis, design_points, parse_axes, parse_design
 from ..study.task import RunSpec, prepare, resolve_paths, run_point, warm
 
@@ -85,12 +85,6 @@ def validate_points(spec: RunSpec, axes: Sequence[Axis], points: Sequence[list[t
     for point in points:
         cfg = check([f"{k}={v}" for k, v in point], ", ".join(f"{k}={v}" for k, v in point))
     return list(cfg.packs)
-
-
-def _forks() -> bool:
-    """True if a process pool forks its workers (they inherit this process's warm state)."""
-    import multiprocessing
-    return multiprocessing.get_start_method(allow_none=False) == "fork"
 
 
 def _columns(axes: Sequence[Axis], packs: Sequence[str], bags: bool) -> list[str]:
@@ -194,7 +188,7 @@ def run_sweep(config: str, program: str, vary: Sequence[str], out: Path, *, fixe
         tasks.append((worker_spec, i, [f"{k}={v}" for k, v in points[i]], bag))
     # the backend (a cluster to reach or start) before anything is written
     backend = open_backend(scheduler, jobs, warm, (worker_spec,)) if tasks else None
-    if isinstance(backend, ProcessBackend) and _forks():
+    if isinstance(backend, ProcessBackend) and forks():
         warm(worker_spec)           # once here: the forked workers start warm
     out.mkdir(parents=True, exist_ok=True)
     (out / MANIFEST).write_text(json.dumps(manifest, indent=2) + "\n")

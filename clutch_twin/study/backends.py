@@ -143,6 +143,12 @@ class DaskBackend(Backend):
             self._cluster.close()
 
 
+def forks() -> bool:
+    """True if a process pool forks its workers (they inherit this process's state, e.g. a warm-up)."""
+    import multiprocessing
+    return multiprocessing.get_start_method(allow_none=False) == "fork"
+
+
 def open_backend(scheduler: str | None, jobs: int | None, initializer: Callable[..., Any] | None = None,
                  initargs: tuple = ()) -> Backend:
     """The backend for ``--scheduler`` / ``--jobs`` (ConfigError for a bad scheduler).

@@ -45,9 +45,9 @@ from ..bag.writer import BagError
 from ..config import ConfigError, LocatedError, parse_yaml_scalar
 from ..physics.params import ParamError
 from ..progress import progress
-from .backends import Backend, open_backend
+from .backends import Backend, ProcessBackend, forks, open_backend
 from .designs import fmt_value, parse_axis
-from .task import (CompareTask, RunSpec, clutch_checks, compare_point, prepare, resolve_paths,
+from .task import (CompareTask, RunSpec, clutch_checks, compare_point, prepare, resolve_paths, warm,
                    signal_arrays)
 
 
@@ -338,8 +338,10 @@ def run_fit(args: argparse.Namespace) -> int:
     except (SpecError, CompareError, BagReadError) as exc:
         raise ConfigError(args.signals or args.measured, "compare", " ".join(str(exc).split())) from None
     start_result = {"status": "done", "signals": signal_arrays(before), "clutch": clutch_checks(before)}
-    with open_backend(args.scheduler, args.jobs) as backend, \
+    with open_backend(args.scheduler, args.jobs, warm, (spec,)) as backend, \
             progress(total=args.max_runs, desc="fit runs", unit="run", quiet=args.quiet) as bar:
+        if isinstance(backend, ProcessBackend) and forks():
+            warm(spec)              # once here: the forked workers start warm
         only = tuple(n.strip() for n in args.fit_signals.split(",") if n.strip()) if args.fit_signals else None
         obj = Objective(spec, frees, cmp, backend, args.max_runs, bar, only)
         obj.set_reference(start_result)
