@@ -113,3 +113,23 @@ def test_forked_spawned_and_serial_sweeps_write_the_same_rows(tmp_path):
     assert [r["status"] for r in out[("fork", 1)]] == ["done"] * 3
     assert out[("fork", 2)] == out[("fork", 1)]
     assert out[("spawn", 2)] == out[("fork", 1)]
+
+
+def test_on_the_pool_a_failing_warm_up_and_a_failing_point_leave_the_other_points_done(tmp_path, monkeypatch):
+    """Forked workers inherit the patched runner: the warm-up (base config) and mu_slip 0.08 raise."""
+    from clutch_twin.bench.sweep import run_sweep
+    real = runner.run_program
+
+    def flaky(cfg, program, *a, **k):
+        if cfg.pack["k1"].mu_slip not in (0.04, 0.12):
+            raise FloatingPointError("solver diverged (injected)")
+        return real(cfg, program, *a, **k)
+    monkeypatch.setattr(runner, "run_program", flaky)
+    monkeypatch.setattr(task, "_WARM", set())
+    out = tmp_path / "s"
+    rows = run_sweep(HMCVT, ENGAGE, ["clutch_plant.k1.mu_slip=0.04,0.08,0.12"], out, fixed=SHORT, jobs=2,
+                     quiet=True)
+    assert [r["status"] for r in rows] == ["done", "error", "done"]
+    assert "FloatingPointError: solver diverged (injected)" in rows[1]["error"]
+    streamed = [json.loads(line) for line in (out / "points.jsonl").read_text().splitlines()]
+    assert sorted(r["point"] for r in streamed) == [0, 1, 2]
