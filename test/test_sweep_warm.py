@@ -121,13 +121,13 @@ def test_on_the_pool_a_failing_warm_up_and_a_failing_point_leave_the_other_point
     real = runner.run_program
 
     def flaky(cfg, program, *a, **k):
-        if cfg.pack["k1"].mu_slip not in (0.04, 0.12):
+        if cfg.pack["k1"].mu_slip not in (0.05, 0.12):     # the file's 0.04 (the warm-up) raises
             raise FloatingPointError("solver diverged (injected)")
         return real(cfg, program, *a, **k)
     monkeypatch.setattr(runner, "run_program", flaky)
     monkeypatch.setattr(task, "_WARM", set())
     out = tmp_path / "s"
-    rows = run_sweep(HMCVT, ENGAGE, ["clutch_plant.k1.mu_slip=0.04,0.08,0.12"], out, fixed=SHORT, jobs=2,
+    rows = run_sweep(HMCVT, ENGAGE, ["clutch_plant.k1.mu_slip=0.05,0.08,0.12"], out, fixed=SHORT, jobs=2,
                      quiet=True)
     assert [r["status"] for r in rows] == ["done", "error", "done"]
     assert "FloatingPointError: solver diverged (injected)" in rows[1]["error"]
