@@ -160,7 +160,7 @@ def load_module(text: str, prefix: str) -> Any:
         tmp = d / f".{path.name}.{os.getpid()}.tmp"
         tmp.write_text(text)
         os.replace(tmp, path)
-    spec = importlib.util.spec_from_file_location(f"clutch_twin_jit_{prefix}_{digest}", path)
+    spec = importlib.util.spec_from_file_location(f"clutch_twin_jit_{digest}", path)  # (the name numba's cache records)
     mod = importlib.util.module_from_spec(spec)
     assert spec.loader is not None
     sys.modules[spec.name] = mod          # numba's disk cache re-imports the module by name
