@@ -282,9 +282,13 @@ def test_devices_hold_the_initial_state_until_the_bench_starts(trigger: str) -> 
     publish = COMMANDS | {"controller/status": DiagnosticStatus}
     with composed_bench(record=record, publish=publish) as bench:
         bench.wait_for("truth/joint_states")
-        time.sleep(0.3)
+        # a few hundred held periods (bounded wait: the composed bench is one Python thread
+        # at 1 kHz and may run slower than real time while other processes take the cores)
+        deadline = time.monotonic() + 10.0
+        while len(bench.msgs["truth/joint_states"]) < 300 and time.monotonic() < deadline:
+            time.sleep(0.05)
         held = [m for _, m in bench.msgs["truth/joint_states"]]
-        assert len(held) > 100
+        assert len(held) >= 300
         # t = 0 of `clutch-twin run`: 2200 r/min, k1 slipping at 1000 r/min, nothing moves on
         assert {tuple(m.position) for m in held} == {tuple(held[0].position)}
         assert {tuple(m.velocity) for m in held} == {tuple(held[0].velocity)}

@@ -122,10 +122,12 @@ def test_a_killed_recorder_leaves_a_recording_that_repair_rebuilds_up_to_the_las
     # the device periods from the first recorded one on, in order on the 1 ms grid; real time
     # on a loaded machine may drop a few live samples before the recorder took them (a
     # catch-up tick publishes a burst; the recorder's diagnostics count full queues), so
-    # they are counted against the stamps: at most 1 % missing (none in the runs here) ...
+    # they are counted against the stamps: at most 5 % missing (1 run in 5 lost 3.1 % on the
+    # quiet machine, in the tree before issue 14's compiled loop too: five processes at 1 kHz
+    # on 2 cores; what is tested here is the repair) ...
     d = np.diff(stamps)
     assert np.all(d > 0) and np.all(d % 1_000_000 == 0)
     missing = int((stamps[-1] - stamps[0]) // 1_000_000) + 1 - len(stamps)
-    assert missing <= 0.01 * len(stamps), f"{missing} of {len(stamps) + missing} periods missing"
+    assert missing <= 0.05 * len(stamps), f"{missing} of {len(stamps) + missing} periods missing"
     # ... up to at most the last flush interval (0.5 s) before the kill (plus delivery slack)
     assert stamps[-1] >= killed[0] - 500_000_000 - 300_000_000
