@@ -126,11 +126,12 @@ class QosSpec:
 
 #: Every QoS profile of the wiring, by name (``clutch_twin.nodes.common`` builds them).
 QOS: dict[str, QosSpec] = {
-    "bench": QosSpec(100, doc="every periodic bench publisher (sensors, truth, internal, "
-                              "clock); best-effort subscribers connect too; 100 deep: a "
-                              "catch-up tick publishes up to 20 samples at once, and depth "
-                              "10 overwrote ones a slow recorder had not acknowledged "
-                              "(1649 truth samples missing in a 10-minute real-time soak)"),
+    "bench": QosSpec(1000, doc="every periodic bench publisher (sensors, truth, internal, "
+                               "clock); best-effort subscribers connect too; 1000 deep (1 s "
+                               "of a 1 kHz topic): a reliable writer overwrites what a "
+                               "starved reader has not acknowledged; depth 10 lost 1649 truth "
+                               "samples in a 10-minute real-time soak, depth 100 lost ~0.3 s "
+                               "of truth under a CPU hog with one process per device (CI)"),
     "command": QosSpec(10, doc="command topics and the public estop, publishers and "
                                "subscribers (what `ros2 topic pub` offers by default)"),
     "status": QosSpec(10, latched=True, doc="controller/status publishers: a late "
