@@ -79,20 +79,16 @@ def why_not(dev: "BenchDevices", drive: "DriveTraces | None" = None, study: bool
     dl = plant.driveline
     if any(callable(u) for u in dl._inputs):
         return "a driveline input is a function of time"
+    from ..physics.elements.base import FrictionElement
     for k, el in plant.elements.items():
-        hook = type(el).after_period
         if isinstance(el, WetPack):
             if el._temp_law is not None:
                 return f"{k}: temperature-dependent friction law"
-        elif hook is not type(el).__mro__[-2].after_period and getattr(el, "thermal", None) is not None:
-            return f"{k}: {type(el).__name__} has a per-period model"
         elif hasattr(el, "plate_joints"):
             return f"{k}: plate stack"
-    from ..physics.elements.base import FrictionElement
-    for k, el in plant.elements.items():
-        if not isinstance(el, WetPack) and type(el).after_period is not FrictionElement.after_period:
+        elif type(el).after_period is not FrictionElement.after_period:
             return f"{k}: {type(el).__name__} has a per-period model"
-        if hasattr(el, "temperature") and not isinstance(el, WetPack):
+        elif hasattr(el, "temperature"):
             return f"{k}: {type(el).__name__} has a temperature"
     for v in dev.valves.values():
         if v._piston_output:
@@ -418,7 +414,7 @@ class BenchKernel:
         if w.condition is not None:
             q, subject, value, above = w.condition
             W[2] = 1.0
-            W[3] = float(_Q[q]) if q != "speed" else 1.0
+            W[3] = float(_Q[q])
             if q == "slip":
                 W[4], W[5] = -1.0, ex.ratios[subject]
             elif q == "speed":
